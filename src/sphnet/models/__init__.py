@@ -1,0 +1,9 @@
+"""Models by name: ``create_model(name, **overrides)``.
+
+Each architecture module registers its presets with :func:`register_model`; importing
+``sphnet.models`` imports them all.
+"""
+
+from sphnet.models._registry import create_model, list_models, register_model
+
+__all__ = ["create_model", "list_models", "register_model"]

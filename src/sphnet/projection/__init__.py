@@ -1,0 +1,1 @@
+"""sphnet.projection"""

@@ -1,0 +1,1 @@
+"""sphnet.training"""
