@@ -50,3 +50,10 @@ class OptionalDependencyError(SphnetError):
             f"{feature} needs the optional package '{package}': install it with "
             f"pip install 'sphnet[{extra}]'"
         )
+
+
+class InputArrayError(SphnetError):
+    """An array passed to a function (points, labels, images, indices) has the wrong shape, dtype or values.
+
+    The message names the argument, the expected form and what was given.
+    """

@@ -1,0 +1,142 @@
+"""SemanticKITTI-layout datasets: SemanticKITTI, SemanticPOSS, SemanticUSL and sphnet's simulator.
+
+Layout: ``ROOT/sequences/NN/velodyne/XXXXXX.bin`` (float32 x 4: x, y, z, remission; sensor frame) and
+``ROOT/sequences/NN/labels/XXXXXX.label`` (uint32: semantic id in the lower 16 bits). A sequence may hold
+a ``sensor.yaml`` (written by sphnet's simulator) whose ``sensor`` key names the sensor profile; the whole
+file is kept in ``scan.metadata["sensor_config"]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, ClassVar
+
+import yaml
+
+from sphnet.data.datasets._base import LidarDataset, PathLike
+from sphnet.data.formats import Scan, read_scan
+from sphnet.data.taxonomy import LabelMap
+from sphnet.errors import ConfigError, InputFileError
+
+__all__ = ["SemanticKittiDataset", "SemanticPossDataset", "SemanticUslDataset", "SimulatedDataset"]
+
+
+def _seq_names(ids: Iterable[int | str]) -> list[str]:
+    return [f"{s:02d}" if isinstance(s, int) else str(s) for s in ids]
+
+
+class KittiLayoutDataset(LidarDataset):
+    """Scans in ``ROOT/sequences/<seq>/velodyne/*.bin``, labels in ``.../labels/*.label``.
+
+    Args:
+        root: dataset root (the folder holding ``sequences/``; ``ROOT/dataset/sequences`` also works).
+        split: a named split of ``split_sequences`` or ``"all"`` (every sequence folder present).
+        sequences: explicit sequence folder names (ints are written ``%02d``) or ``"all"``; overrides
+            ``split``. Any folder name is accepted.
+        label_map: raw -> five-class map (name, YAML path or LabelMap).
+        require_labels: raise if a listed scan has no label file (default False: such scans, e.g. the
+            test split, yield ``labels=None``).
+    """
+
+    split_sequences: ClassVar[dict[str, tuple[str, ...]]] = {}
+
+    def __init__(self, root: PathLike, split: str = "all", *,
+                 sequences: Iterable[int | str] | str | None = None,
+                 label_map: str | PathLike | LabelMap | None = None, require_labels: bool = False) -> None:
+        super().__init__(root, split, label_map=label_map)
+        seq_root = self.root / "sequences"
+        if not seq_root.is_dir() and (self.root / "dataset" / "sequences").is_dir():
+            seq_root = self.root / "dataset" / "sequences"
+        if not seq_root.is_dir():
+            raise InputFileError(self.root, f"{self.name}: no 'sequences' folder (expected "
+                                            "ROOT/sequences/NN/velodyne/*.bin)")
+        present = sorted(p.name for p in seq_root.iterdir() if (p / "velodyne").is_dir())
+        if sequences is not None:
+            listed = [sequences] if isinstance(sequences, str | int) else sequences
+            wanted = present if sequences == "all" else _seq_names(listed)
+            self.split = "custom" if sequences != "all" else "all"
+        elif split == "all":
+            wanted = present
+        elif split in self.split_sequences:
+            wanted = list(self.split_sequences[split])
+        else:
+            raise ConfigError(f"{self.name}: unknown split '{split}'; known: "
+                              f"{', '.join(['all', *self.split_sequences])}, or pass sequences=[...]")
+        missing = [s for s in wanted if s not in present]
+        if missing:
+            shown = ", ".join(present) or "none"
+            raise InputFileError(seq_root, f"{self.name}: sequence folder(s) {', '.join(missing)} with a "
+                                           f"velodyne/ folder are missing (present: {shown}); pass "
+                                           "sequences=[...] to choose others")
+        self.sequences = wanted
+        self._sensor_config: dict[str, dict[str, Any] | None] = {}
+        for seq in wanted:
+            folder = seq_root / seq
+            self._sensor_config[seq] = self._read_sensor_yaml(folder / "sensor.yaml")
+            for scan in sorted((folder / "velodyne").glob("*.bin")):
+                label = folder / "labels" / (scan.stem + ".label")
+                if require_labels and not label.is_file():
+                    raise InputFileError(label, f"{self.name}: label file missing for scan {scan}")
+                self._items.append((seq, scan, label if label.is_file() else None))
+
+    @staticmethod
+    def _read_sensor_yaml(path: Path) -> dict[str, Any] | None:
+        if not path.is_file():
+            return None
+        try:
+            doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except (OSError, yaml.YAMLError) as err:
+            raise InputFileError(path, f"sensor.yaml cannot be read as YAML ({err})") from err
+        if not isinstance(doc, dict) or not isinstance(doc.get("sensor"), str) or not doc["sensor"]:
+            raise InputFileError(path, "sensor.yaml must be a mapping with a 'sensor: <profile name>' entry")
+        return doc
+
+    def _read(self, item: object) -> tuple[Scan, str, str]:
+        seq, scan_path, label_path = item  # type: ignore[misc]
+        scan = read_scan(scan_path, "kitti", label_path, find_labels=False)
+        config = self._sensor_config.get(seq)
+        sensor = config["sensor"] if config else self.default_sensor
+        scan.metadata.update(sensor=sensor, sequence=seq, sensor_config=config)
+        return scan, sensor, f"{seq}/{scan_path.stem}"
+
+
+class SemanticKittiDataset(KittiLayoutDataset):
+    """SemanticKITTI (Velodyne HDL-64E). Splits: train 00-07, 09, 10; val 08; test 11-21; all."""
+
+    name = "semantickitti"
+    default_sensor = "hdl64e"
+    default_label_map = "semantickitti"
+    split_sequences: ClassVar[dict[str, tuple[str, ...]]] = {
+        "train": ("00", "01", "02", "03", "04", "05", "06", "07", "09", "10"),
+        "val": ("08",),
+        "test": tuple(f"{i:02d}" for i in range(11, 22)),
+    }
+
+
+class SemanticPossDataset(KittiLayoutDataset):
+    """SemanticPOSS (Hesai Pandora / Pandar40), sequences 00-05. No official split was found: ``all``
+    (default) lists every sequence present; choose others with ``sequences=``."""
+
+    name = "semanticposs"
+    default_sensor = "pandora40"
+    default_label_map = "semanticposs"
+
+
+class SemanticUslDataset(KittiLayoutDataset):
+    """SemanticUSL (Ouster OS1-64, SemanticKITTI ids). ``all`` lists every sequence folder present;
+    ``s2ae`` the four labelled sequences the original SphNet used (03, 12, 21, 32)."""
+
+    name = "semanticusl"
+    default_sensor = "os1_64"
+    default_label_map = "semanticusl"
+    split_sequences: ClassVar[dict[str, tuple[str, ...]]] = {"s2ae": ("03", "12", "21", "32")}
+
+
+class SimulatedDataset(KittiLayoutDataset):
+    """Scans written by sphnet's simulator (SemanticKITTI layout, ids and a ``sensor.yaml`` per sequence);
+    ``all`` (default) lists every sequence folder."""
+
+    name = "simulated"
+    default_sensor = "hdl64e"
+    default_label_map = "semantickitti"

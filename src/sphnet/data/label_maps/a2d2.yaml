@@ -1,0 +1,79 @@
+# A2D2 raw ids -> sphnet's five classes. A2D2 has no point labels: a point takes the class of the pixel
+# it projects to in the camera's semantic label image, colour -> class name (class_list.json) -> the
+# index 0..54 below (the order S2AE used). sphnet gives 255 to colours missing from class_list.json.
+# Default map: the original SphNet map (a2d2-s2ae.yaml) with its bugs corrected, each marked CORRECTION.
+name: a2d2
+description: A2D2 semantic classes (index 0..54 as in S2AE, 255 = unknown colour) to the five SphNet classes
+default: null        # an id not listed below is an error (LabelMapError)
+classes:
+  ignore: [25, 26, 29, 34, 36, 37, 38, 39, 41, 42, 46, 51, 53, 54, 255]
+  # CORRECTION: 255 unknown colour -> ignore. S2AE returned index 0 ("Car 1") for unknown colours and
+  # names, so unlabelled and interpolated boundary pixels became vehicle.
+  vehicle: [0, 1, 2, 3, 4, 5, 6, 7, 11, 12, 13, 14, 15, 16, 23, 24, 31]
+  person: [8, 9, 10]
+  ground: [27, 28, 32, 33, 40, 44, 45, 47, 49, 50]
+  # CORRECTION: 50 "RD normal street" (the ordinary road) -> ground (S2AE: man-made).
+  # CORRECTION: 28 solid line, 49 dashed line, 47 painted driving instruction -> ground (S2AE: ignore);
+  #   road markings are ground as SemanticKITTI's lane-marking (60) is.
+  # CORRECTION: 44 parking area -> ground (S2AE: ignore), as SemanticKITTI parking (44) in sphnet.
+  man-made: [17, 18, 19, 20, 21, 22, 30, 35, 48, 52]
+  # CORRECTION: 52 "Buildings" -> man-made. S2AE listed it under ignore and man-made; ignore was tested
+  #   first, so buildings were ignored.
+  vegetation: [43]
+names:
+  0: Car 1
+  1: Car 2
+  2: Car 3
+  3: Car 4
+  4: Bicycle 1
+  5: Bicycle 2
+  6: Bicycle 3
+  7: Bicycle 4
+  8: Pedestrian 1
+  9: Pedestrian 2
+  10: Pedestrian 3
+  11: Truck 1
+  12: Truck 2
+  13: Truck 3
+  14: Small vehicles 1
+  15: Small vehicles 2
+  16: Small vehicles 3
+  17: Traffic signal 1
+  18: Traffic signal 2
+  19: Traffic signal 3
+  20: Traffic sign 1
+  21: Traffic sign 2
+  22: Traffic sign 3
+  23: Utility vehicle 1
+  24: Utility vehicle 2
+  25: Sidebars
+  26: Speed bumper
+  27: Curbstone
+  28: Solid line
+  29: Irrelevant signs
+  30: Road blocks
+  31: Tractor
+  32: Non-drivable street
+  33: Zebra crossing
+  34: Obstacles / trash
+  35: Poles
+  36: RD restricted area
+  37: Animals
+  38: Grid structure
+  39: Signal corpus
+  40: Drivable cobblestone
+  41: Electronic traffic
+  42: Slow drive area
+  43: Nature object
+  44: Parking area
+  45: Sidewalk
+  46: Ego car
+  47: Painted driv. instr.
+  48: Traffic guide obj.
+  49: Dashed line
+  50: RD normal street
+  51: Sky
+  52: Buildings
+  53: Blurred area
+  54: Rain dirt
+  255: unknown colour

@@ -1,0 +1,30 @@
+# SemanticPOSS raw semantic ids (lower 16 bits of the .label word) -> sphnet's five classes.
+# Same as the original SphNet map (semanticposs-s2ae.yaml): no bug found in it.
+name: semanticposs
+description: SemanticPOSS raw ids to the five SphNet classes
+default: null        # an id not listed below is an error (LabelMapError); ids 1-3 and 18-20 are unused
+classes:
+  ignore: [0]
+  vehicle: [6, 7, 21]       # rider, car, bike (riders are vehicle, as for SemanticKITTI)
+  person: [4, 5]
+  ground: [22]
+  man-made: [10, 11, 12, 13, 14, 15, 16, 17]
+  vegetation: [8, 9]
+names:
+  0: unlabeled
+  4: 1 person
+  5: 2+ person
+  6: rider
+  7: car
+  8: trunk
+  9: plants
+  10: traffic sign 1
+  11: traffic sign 2
+  12: traffic sign 3
+  13: pole
+  14: trashcan
+  15: building
+  16: cone/stone
+  17: fence
+  21: bike
+  22: ground
