@@ -191,7 +191,8 @@ def main() -> None:
         fi, bwd = t50["sphnet f+i"][0], t50["sphnet +bwd"][0]
         status.append(("SO(3) f+i at b = 50, 8 channels <= 100 ms", f"{fi:.0f} ms",
                        fi <= TARGETS["so3_b50_fi_ms"]))
-        status.append(("SO(3) f+i+bwd at b = 50 <= 250 ms", f"{bwd:.0f} ms", bwd <= TARGETS["so3_b50_bwd_ms"]))
+        status.append(("SO(3) f+i+bwd at b = 50 <= 250 ms", f"{bwd:.0f} ms",
+                       bwd <= TARGETS["so3_b50_bwd_ms"]))
     if 64 in rows["s2"] and "torch-harmonics f+i" in rows["s2"][64]["times_ms"]:
         t64 = rows["s2"][64]["times_ms"]
         own, th = t64["sphnet f+i"][0], t64["torch-harmonics f+i"][0]
