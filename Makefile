@@ -25,8 +25,11 @@ test: install
 test-all: install
 	$(PY) -m pytest -q
 
+# torch-harmonics' wheel pins torch 2.14 and would pull a CUDA build: install it without dependencies.
 bench: install
-	$(PY) benchmarks/transforms.py
+	$(PY) -m pip install --quiet --no-deps torch-harmonics==0.9.3
+	$(PY) -m pip install --quiet -e '.[dev,bench]'
+	for script in benchmarks/[a-z]*.py; do $(PY) $$script || exit 1; done
 
 lint: install
 	$(VENV)/bin/ruff check src tests benchmarks

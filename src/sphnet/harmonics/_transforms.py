@@ -111,10 +111,15 @@ def _so3_analysis(x: torch.Tensor, l_max: int, weighted: bool = True, adjoint: b
     plan = so3_plan(L)
     target, target_scale, _, _ = _so3_gather(L, R, x.device, x.dtype, adjoint)
     table = so3_table(b, x.dtype, x.device)
+    spectrum = torch.fft.rfft2(x).permute(1, 2, 3, 0)  # [beta, m bins, n bins, R]
+    # one pass that moves the signals innermost (every (beta, m, n) becomes a run of 2R numbers) and applies
+    # the quadrature weights
+    X = torch.empty(spectrum.shape, dtype=spectrum.dtype, device=x.device)
     if weighted:
-        x = x * _quadrature("so3", b, x.device, x.dtype)[:, None, None]
-    # signals innermost, so that every (beta, m, n) moves as one run of 2R numbers
-    X = torch.view_as_real(torch.fft.rfft2(x).permute(1, 2, 3, 0).contiguous())  # [beta, m, n bins, R, 2]
+        torch.mul(spectrum, _quadrature("so3", b, x.device, x.dtype)[:, None, None, None], out=X)
+    else:
+        X.copy_(spectrum)
+    X = torch.view_as_real(X)  # [beta, m bins, n bins, R, 2]
     # negative orders are read on the mirrored beta grid: d^l_{-m,n}(beta) = (-1)^(l-n) d^l_mn(pi - beta);
     # neg[j, a - 1] holds order m = -a at beta_{2b-1-j}
     neg = X[:, 2 * b - L + 1:].flip(0, 1)
