@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 TORCH  ?= torch==2.13.0
 
-.PHONY: install demo test test-all bench lint clean
+.PHONY: install demo test test-all bench pictures lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ bench: install
 	$(PY) -m pip install --quiet --no-deps torch-harmonics==0.9.3
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	for script in benchmarks/[a-z]*.py; do $(PY) $$script || exit 1; done
+
+# The per-sensor pictures in docs/sensors (range image by label, bird's-eye view).
+pictures: install
+	$(PY) -m sphnet.data.simulate.pictures docs/sensors
 
 lint: install
 	$(VENV)/bin/ruff check src tests benchmarks

@@ -9,13 +9,11 @@ file is kept in ``scan.metadata["sensor_config"]``.
 from __future__ import annotations
 
 from collections.abc import Iterable
-from pathlib import Path
 from typing import Any, ClassVar
-
-import yaml
 
 from sphnet.data.datasets._base import LidarDataset, PathLike
 from sphnet.data.formats import Scan, read_scan
+from sphnet.data.sensors import read_sensor_yaml
 from sphnet.data.taxonomy import LabelMap
 from sphnet.errors import ConfigError, InputFileError
 
@@ -73,24 +71,13 @@ class KittiLayoutDataset(LidarDataset):
         self._sensor_config: dict[str, dict[str, Any] | None] = {}
         for seq in wanted:
             folder = seq_root / seq
-            self._sensor_config[seq] = self._read_sensor_yaml(folder / "sensor.yaml")
+            config = folder / "sensor.yaml"
+            self._sensor_config[seq] = read_sensor_yaml(config) if config.is_file() else None
             for scan in sorted((folder / "velodyne").glob("*.bin")):
                 label = folder / "labels" / (scan.stem + ".label")
                 if require_labels and not label.is_file():
                     raise InputFileError(label, f"{self.name}: label file missing for scan {scan}")
                 self._items.append((seq, scan, label if label.is_file() else None))
-
-    @staticmethod
-    def _read_sensor_yaml(path: Path) -> dict[str, Any] | None:
-        if not path.is_file():
-            return None
-        try:
-            doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (OSError, yaml.YAMLError) as err:
-            raise InputFileError(path, f"sensor.yaml cannot be read as YAML ({err})") from err
-        if not isinstance(doc, dict) or not isinstance(doc.get("sensor"), str) or not doc["sensor"]:
-            raise InputFileError(path, "sensor.yaml must be a mapping with a 'sensor: <profile name>' entry")
-        return doc
 
     def _read(self, item: object) -> tuple[Scan, str, str]:
         seq, scan_path, label_path = item  # type: ignore[misc]

@@ -1,0 +1,134 @@
+"""Time the built-in LiDAR simulator: a new scene plus one scan, per sensor, on one core.
+
+Usage: ``python benchmarks/simulator.py [--repeats 9] [--out docs/benchmarks/simulator.md]``.
+
+For every shipped sensor profile and both scene kinds it measures, over ``repeats`` fresh seeds, the
+wall time of ``generate_scene`` + ``scan_scene`` (ray casting, noise, dropout, intensity, points), and
+separately the scene generation and the cast alone. The process is pinned to one CPU core and BLAS
+threads are set to 1 before numpy is imported. Ray directions are built once per sensor and cached (as
+in a dataset run); that one-off cost is reported on its own. Target: at most 50 ms per new scene
+plus scan for 64 x 2048 sensors.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sphnet._io import atomic_open  # noqa: E402
+from sphnet.data.sensors import Mount, list_sensors, load_sensor  # noqa: E402
+from sphnet.data.simulate import cast_grid, generate_scene, make_rays, scan_scene  # noqa: E402
+
+TARGET_MS = 50.0
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _ms(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return (time.perf_counter() - t0) * 1e3
+
+
+def measure(sensor: str, kind: str, repeats: int) -> dict[str, float]:
+    """Median milliseconds of scene generation, cast, and scene + full scan over ``repeats`` seeds."""
+    prof = load_sensor(sensor)
+    mount = Mount.for_sensor(prof)
+    make_rays.cache_clear()
+    rays_ms = _ms(lambda: make_rays(prof, mount))
+    scan_scene(generate_scene(kind, 10_000), prof)  # warm-up
+    total, cpu, scene_t, cast_t, points, prims = [], [], [], [], [], []
+    for seed in range(repeats):
+        c0, t0 = time.process_time(), time.perf_counter()
+        scene = generate_scene(kind, seed)
+        t1 = time.perf_counter()
+        scan = scan_scene(scene, prof, mount)
+        t2, c2 = time.perf_counter(), time.process_time()
+        total.append((t2 - t0) * 1e3)
+        cpu.append((c2 - c0) * 1e3)
+        scene_t.append((t1 - t0) * 1e3)
+        points.append(len(scan))
+        prims.append(scene.n_primitives)
+        rays = make_rays(prof, mount)
+        cast_t.append(_ms(lambda s=scene, r=rays: cast_grid(s, r)))
+    return {"total": float(np.median(total)), "cpu": float(np.median(cpu)), "total_max": float(np.max(total)),
+            "scene": float(np.median(scene_t)), "cast": float(np.median(cast_t)),
+            "rays": rays_ms, "points": float(np.median(points)), "primitives": float(np.median(prims))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=9)
+    parser.add_argument("--out", type=Path, default=Path("docs/benchmarks/simulator.md"))
+    args = parser.parse_args(argv)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    load_before = os.getloadavg()
+    rows = []
+    for sensor in list_sensors():
+        prof = load_sensor(sensor)
+        for kind in ("urban", "offroad"):
+            r = measure(sensor, kind, args.repeats)
+            rows.append((sensor, prof.beams, prof.columns, kind, r))
+            print(f"{sensor:11s} {kind:8s} {r['total']:7.1f} ms", file=sys.stderr)
+    load_after = os.getloadavg()
+    lines = [
+        "# Simulator benchmark: new scene + scan, per sensor, one core",
+        "",
+        f"Command: `python benchmarks/simulator.py --repeats {args.repeats}` (written by the script).",
+        "",
+        f"- Machine: {_cpu_model()}, {os.cpu_count()} logical CPUs; process pinned to one core, "
+        "BLAS threads 1 (the simulator is pure numpy and single-threaded anyway).",
+        f"- Python {platform.python_version()}, numpy {np.__version__}.",
+        f"- Load average (1 min) before / after: {load_before[0]:.2f} / {load_after[0]:.2f} "
+        "(the machine is shared; other jobs inflate wall times).",
+        f"- Each row: median over {args.repeats} fresh seeds (max in brackets). 'scene + scan' = "
+        "`generate_scene` + `scan_scene` (cast, range noise and quantisation, power-based dropout, "
+        "intensity, points in firing order). 'rays' = one-off ray-direction setup per sensor "
+        "(cached afterwards).",
+        "",
+        "| sensor | beams x columns | scene | primitives | points | scene gen ms | cast ms | scene + scan ms "
+        "| scene + scan CPU ms | rays ms (once) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for sensor, beams, cols, kind, r in rows:
+        lines.append(f"| {sensor} | {beams} x {cols} | {kind} | {r['primitives']:.0f} | {r['points']:.0f} | "
+                     f"{r['scene']:.1f} | {r['cast']:.1f} | {r['total']:.1f} ({r['total_max']:.1f}) | "
+                     f"{r['cpu']:.1f} | {r['rays']:.1f} |")
+    target_rows = [(s, k, r) for s, b, c, k, r in rows if (b, c) == (64, 2048)]
+    met = all(r["total"] <= TARGET_MS for _, _, r in target_rows)
+    met_cpu = all(r["cpu"] <= TARGET_MS for _, _, r in target_rows)
+    measured = ", ".join(f"{s} {k} {r['total']:.1f} ms wall / {r['cpu']:.1f} ms CPU"
+                         for s, k, r in target_rows)
+    verdict = (f"**{'met' if met else 'not met'}** in wall time, **{'met' if met_cpu else 'not met'}** in "
+               "CPU time of the process (medians)")
+    lines += ["", f"Target: at most {TARGET_MS:.0f} ms per new scene + scan for 64 x 2048 sensors "
+                  f"({measured}): {verdict}. CPU time leaves out the time the process waited for the core "
+                  "while other jobs ran, so it is the better estimate for an idle core (it still includes "
+                  "slow-downs from sharing caches and memory bandwidth).", ""]
+    with atomic_open(args.out, "w") as fh:
+        fh.write("\n".join(lines))
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
