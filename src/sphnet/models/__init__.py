@@ -4,6 +4,7 @@ Each architecture module registers its presets with :func:`register_model`; impo
 ``sphnet.models`` imports them all.
 """
 
+from sphnet.models import baselines as _baselines  # noqa: F401  (registers the range-image baselines)
 from sphnet.models._registry import create_model, list_models, register_model
 
 __all__ = ["create_model", "list_models", "register_model"]

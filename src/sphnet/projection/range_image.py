@@ -1,0 +1,594 @@
+"""Range-image projection of point clouds and back-projection of per-pixel results to the points.
+
+Conventions (those of lidar-bonnetal's ``LaserScan.do_range_projection``, used by RangeNet++,
+SalsaNext, 3D-MiniNet and the PyTorch SqueezeSeg ports):
+
+* Sensor frame, right-handed, z up, +x forward, +y left; lengths in metres, angles in radians
+  inside and degrees in the public field-of-view arguments.
+* Per point ``r = ||p||``, ``yaw = -atan2(y, x)``, ``pitch = asin(z / r)``.
+* Column ``u = floor(0.5 * (yaw / pi + 1) * W)``: column 0 looks straight backwards, +x (forward)
+  is the centre column ``W / 2`` and +y (left) lies in the left half.
+* Row ``v = floor((fov_up - pitch) / (fov_up - fov_down) * H)``: row 0 is the top (``fov_up``).
+  This equals the reference's ``(1 - (pitch + |fov_down|) / (|fov_up| + |fov_down|)) * H`` whenever
+  ``fov_up >= 0 >= fov_down`` (every shipped configuration) and stays right when both limits lie on
+  one side of the horizon. Rows are uniform in pitch, so a real sensor with non-uniform beams leaves
+  some rows empty and shares others.
+* Both indices are clamped, ``u`` to ``[0, W - 1]`` and ``v`` to ``[0, H - 1]``: points above
+  ``fov_up`` or below ``fov_down`` are *not* discarded but land in the first or last row, as in the
+  reference.
+* The closest point wins a pixel (the reference writes points in order of decreasing range); ties in
+  range go to the lowest point index, so the result is the same on every device.
+* Every point keeps its pixel ``(rows[i], cols[i])``, also when it lost the pixel to a closer point;
+  back-projection without post-processing gives each point the value of its pixel.
+* Network input: the chosen channels out of ``range, x, y, z, remission``, normalised as
+  ``(value - mean) / std`` and then multiplied by the mask, so empty pixels are 0. Default statistics
+  are lidar-bonnetal's HDL-64 values (:data:`BONNETAL_MEAN`, :data:`BONNETAL_STD`).
+* Deliberate difference: ``mask`` is ``point_index >= 0``; the reference uses ``> 0`` and so treats
+  the pixel won by point 0 as empty.
+
+Convention example: with ``H=64, W=2048, fov_up=3, fov_down=-25`` the point ``(10, 0, 0)`` lands in
+row ``floor(3 / 28 * 64) = 6`` and column ``1024``.
+
+Everything is computed with torch, angles in float64, so CPU and CUDA give the same pixels except for a
+point within float64 rounding (~1e-16 relative) of a pixel edge; the winner per pixel is a deterministic
+scatter-min. Numpy arrays are accepted; results are torch tensors on the device of ``points``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from sphnet.errors import ConfigError, InputArrayError
+from sphnet.projection.knn import KnnParameters, knn_refine_labels
+
+__all__ = [
+    "BONNETAL_MEAN",
+    "BONNETAL_STD",
+    "CHANNELS",
+    "RangeImage",
+    "RangeImageBatch",
+    "RangeProjection",
+    "back_project",
+    "back_project_labels",
+    "largest_field_of_view",
+    "pixel_coordinates",
+    "project_points",
+]
+
+CHANNELS: tuple[str, ...] = ("range", "x", "y", "z", "remission")
+"""Channel names a range image can carry, in lidar-bonnetal's order."""
+
+BONNETAL_MEAN: Mapping[str, float] = {"range": 12.12, "x": 10.88, "y": 0.23, "z": -1.04, "remission": 0.21}
+"""lidar-bonnetal's per-channel means for SemanticKITTI (HDL-64); metres, remission unitless."""
+
+BONNETAL_STD: Mapping[str, float] = {"range": 12.32, "x": 11.47, "y": 6.91, "z": 0.86, "remission": 0.16}
+"""lidar-bonnetal's per-channel standard deviations for SemanticKITTI (HDL-64)."""
+
+ArrayLike = torch.Tensor | np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class RangeImage:
+    """A projected scan. ``H, W`` = image height and width, ``N`` = number of points, ``C`` = channels.
+
+    Attributes:
+        image: network input ``[C, H, W]`` float32, normalised channels times mask (0 where empty).
+        channels: names of the channels of ``image``, in order.
+        range: range of the winning point ``[H, W]`` float32, metres, -1 where empty.
+        xyz: coordinates of the winning point ``[H, W, 3]`` float32, -1 where empty.
+        remission: remission of the winning point ``[H, W]`` float32, -1 where empty; None if not given.
+        point_index: index of the winning point ``[H, W]`` int64, -1 where empty.
+        mask: pixel holds a point ``[H, W]`` bool.
+        labels: label of the winning point ``[H, W]`` int64, 0 where empty; None if not given.
+        rows: row of every point ``[N]`` int64 (also for points that lost their pixel).
+        cols: column of every point ``[N]`` int64.
+        point_range: range of every point ``[N]`` float32, metres.
+    """
+
+    image: torch.Tensor
+    channels: tuple[str, ...]
+    range: torch.Tensor
+    xyz: torch.Tensor
+    remission: torch.Tensor | None
+    point_index: torch.Tensor
+    mask: torch.Tensor
+    labels: torch.Tensor | None
+    rows: torch.Tensor
+    cols: torch.Tensor
+    point_range: torch.Tensor
+
+    @property
+    def winners(self) -> torch.Tensor:
+        """Per point: it won its pixel ``[N]`` bool (``point_index[rows, cols] == arange(N)``)."""
+        n = self.rows.numel()
+        return self.point_index[self.rows, self.cols] == torch.arange(n, device=self.rows.device)
+
+
+@dataclass(frozen=True, eq=False)
+class RangeImageBatch:
+    """Several scans in one geometry: stacked network inputs plus the per-scan :class:`RangeImage`.
+
+    Attributes:
+        image: ``[batch, C, H, W]`` float32.
+        mask: ``[batch, H, W]`` bool.
+        labels: ``[batch, H, W]`` int64 (0 where empty), or None when no labels were given.
+        scans: one :class:`RangeImage` per scan, in input order.
+    """
+
+    image: torch.Tensor
+    mask: torch.Tensor
+    labels: torch.Tensor | None
+    scans: tuple[RangeImage, ...]
+
+    def __len__(self) -> int:
+        return len(self.scans)
+
+
+def _as_tensor(value: ArrayLike, name: str, device: torch.device | None = None) -> torch.Tensor:
+    if isinstance(value, np.ndarray):
+        value = torch.from_numpy(np.ascontiguousarray(value))
+    if not isinstance(value, torch.Tensor):
+        raise InputArrayError(f"{name}: expected a torch.Tensor or numpy.ndarray, got {type(value).__name__}")
+    return value if device is None else value.to(device)
+
+
+def _check_geometry(height: int, width: int, fov_up_deg: float, fov_down_deg: float) -> None:
+    if not (isinstance(height, int) and height > 0 and isinstance(width, int) and width > 0):
+        raise ConfigError(f"range image height/width: expected positive integers, got {height!r} x {width!r}")
+    if not (-90.0 <= fov_down_deg < fov_up_deg <= 90.0):
+        raise ConfigError(
+            f"range image fov_up/fov_down: expected -90 <= fov_down < fov_up <= 90 degrees, "
+            f"got fov_up={fov_up_deg!r}, fov_down={fov_down_deg!r}"
+        )
+
+
+def _check_channels(channels: Sequence[str]) -> tuple[str, ...]:
+    channels = tuple(channels)
+    unknown = [c for c in channels if c not in CHANNELS]
+    if unknown or not channels or len(set(channels)) != len(channels):
+        raise ConfigError(
+            f"range image channels: expected distinct names out of {list(CHANNELS)}, got {list(channels)}"
+        )
+    return channels
+
+
+def _check_points(points: ArrayLike) -> torch.Tensor:
+    pts = _as_tensor(points, "points")
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InputArrayError(f"points: expected shape [N, 3], got {list(pts.shape)}")
+    if not pts.is_floating_point():
+        pts = pts.to(torch.float32)
+    finite = torch.isfinite(pts).all(dim=1)
+    if not bool(finite.all()):
+        bad = (~finite).nonzero().flatten()
+        raise InputArrayError(
+            f"points: {bad.numel()} rows are not finite (first at index {int(bad[0])}); "
+            "drop non-finite rows before projecting"
+        )
+    return pts
+
+
+def pixel_coordinates(
+    points: ArrayLike,
+    height: int = 64,
+    width: int = 2048,
+    fov_up_deg: float = 3.0,
+    fov_down_deg: float = -25.0,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pixel of every point, lidar-bonnetal conventions (module docstring), clamped into the image.
+
+    ``u = clamp(floor(0.5 (1 - atan2(y, x) / pi) W), 0, W-1)``,
+    ``v = clamp(floor((fov_up - asin(z / r)) / (fov_up - fov_down) H), 0, H-1)``.
+    A point at the origin gets pitch 0 (``z / max(r, tiny)``).
+
+    Args:
+        points: ``[N, 3]`` x, y, z in metres, sensor frame.
+    Returns:
+        ``(rows, cols)``, each ``[N]`` int64 on the device of ``points``.
+    """
+    _check_geometry(height, width, fov_up_deg, fov_down_deg)
+    pts = _check_points(points).to(torch.float64)
+    x, y, z = pts.unbind(dim=1)
+    r = torch.linalg.vector_norm(pts, dim=1)
+    yaw = -torch.atan2(y, x)
+    pitch = torch.asin((z / r.clamp_min(torch.finfo(torch.float64).tiny)).clamp(-1.0, 1.0))
+    fov_up = math.radians(fov_up_deg)
+    fov_down = math.radians(fov_down_deg)
+    u = torch.floor(0.5 * (yaw / math.pi + 1.0) * width)
+    v = torch.floor((fov_up - pitch) / (fov_up - fov_down) * height)
+    cols = u.clamp(0, width - 1).to(torch.int64)
+    rows = v.clamp(0, height - 1).to(torch.int64)
+    return rows, cols
+
+
+def _winning_points(flat_pixel: torch.Tensor, point_range: torch.Tensor, num_pixels: int) -> torch.Tensor:
+    """Index of the closest point per pixel ``[num_pixels]`` int64 (-1 where empty); ties: lowest index.
+
+    Two deterministic scatter-min passes (device independent, unlike last-write-wins indexing):
+    ``r_min[p] = min_{i: pix(i)=p} r_i``, then ``idx[p] = min {i : pix(i)=p, r_i = r_min[p]}``.
+    """
+    n = point_range.numel()
+    device = point_range.device
+    inf = torch.full((num_pixels,), math.inf, dtype=point_range.dtype, device=device)
+    nearest = inf.scatter_reduce(0, flat_pixel, point_range, reduce="amin", include_self=True)
+    is_nearest = point_range == nearest[flat_pixel]
+    index = torch.arange(n, device=device, dtype=torch.int64)
+    sentinel = torch.full((num_pixels,), n, dtype=torch.int64, device=device)
+    winner = sentinel.scatter_reduce(
+        0, flat_pixel[is_nearest], index[is_nearest], reduce="amin", include_self=True
+    )
+    return torch.where(winner == n, torch.full_like(winner, -1), winner)
+
+
+def _resolve_statistics(
+    channels: Sequence[str],
+    stats: Mapping[str, float] | Sequence[float] | None,
+    default: Mapping[str, float],
+    name: str,
+) -> list[float]:
+    if stats is None:
+        return [default[c] for c in channels]
+    if isinstance(stats, Mapping):
+        missing = [c for c in channels if c not in stats]
+        if missing:
+            raise ConfigError(f"range image {name}: no value for channels {missing} (have {sorted(stats)})")
+        return [float(stats[c]) for c in channels]
+    values = [float(s) for s in stats]
+    if len(values) != len(channels):
+        raise ConfigError(
+            f"range image {name}: expected {len(channels)} values (one per channel {list(channels)}), "
+            f"got {len(values)}"
+        )
+    return values
+
+
+def project_points(
+    points: ArrayLike,
+    *,
+    height: int = 64,
+    width: int = 2048,
+    fov_up_deg: float = 3.0,
+    fov_down_deg: float = -25.0,
+    remission: ArrayLike | None = None,
+    labels: ArrayLike | None = None,
+    channels: Sequence[str] = ("range",),
+    mean: Mapping[str, float] | Sequence[float] | None = None,
+    std: Mapping[str, float] | Sequence[float] | None = None,
+) -> RangeImage:
+    """Project a scan into a range image (conventions in the module docstring).
+
+    ``image[c] = (value_c - mean_c) / std_c * mask`` for each requested channel ``c``.
+
+    Args:
+        points: ``[N, 3]`` x, y, z in metres, sensor frame, all finite.
+        remission: ``[N]`` per-point remission (needed for the ``remission`` channel).
+        labels: ``[N]`` integer labels; the image label is the winning point's (0 where empty).
+        channels: subset of :data:`CHANNELS`, in the order wanted; default range only.
+        mean, std: per-channel statistics, as a mapping by channel name or a sequence in ``channels``
+            order; default :data:`BONNETAL_MEAN` / :data:`BONNETAL_STD`.
+    Returns:
+        A :class:`RangeImage`.
+    """
+    _check_geometry(height, width, fov_up_deg, fov_down_deg)
+    pts = _check_points(points)
+    device = pts.device
+    n = pts.shape[0]
+    channels = _check_channels(channels)
+    means = _resolve_statistics(channels, mean, BONNETAL_MEAN, "mean")
+    stds = _resolve_statistics(channels, std, BONNETAL_STD, "std")
+    if any(s <= 0 for s in stds):
+        raise ConfigError(f"range image std: expected positive values, got {stds}")
+
+    rem = None
+    if remission is not None:
+        rem = _as_tensor(remission, "remission", device).to(torch.float32).reshape(-1)
+        if rem.numel() != n:
+            raise InputArrayError(f"remission: expected {n} values (one per point), got {rem.numel()}")
+    elif "remission" in channels:
+        raise ConfigError("range image channels: 'remission' requested but no remission values were given")
+    lab = None
+    if labels is not None:
+        lab = _as_tensor(labels, "labels", device).reshape(-1)
+        if lab.numel() != n:
+            raise InputArrayError(f"labels: expected {n} values (one per point), got {lab.numel()}")
+        if lab.is_floating_point() or lab.dtype == torch.bool:
+            raise InputArrayError(f"labels: expected an integer array, got {lab.dtype}")
+        lab = lab.to(torch.int64)
+
+    rows, cols = pixel_coordinates(pts, height, width, fov_up_deg, fov_down_deg)
+    pts32 = pts.to(torch.float32)
+    point_range = torch.linalg.vector_norm(pts.to(torch.float64), dim=1).to(torch.float32)
+    flat = rows * width + cols
+    winner = _winning_points(flat, point_range, height * width)
+    mask_flat = winner >= 0
+    safe = winner.clamp_min(0)
+
+    def _image(per_point: torch.Tensor, fill: float) -> torch.Tensor:
+        # [N, ...] -> [H*W, ...] by the winner of each pixel, ``fill`` where empty
+        gathered = per_point[safe] if n > 0 else per_point.new_zeros((height * width, *per_point.shape[1:]))
+        m = mask_flat.reshape(-1, *([1] * (per_point.ndim - 1)))
+        return torch.where(m, gathered, torch.full_like(gathered, fill))
+
+    range_img = _image(point_range, -1.0).reshape(height, width)
+    xyz_img = _image(pts32, -1.0).reshape(height, width, 3)
+    rem_img = None if rem is None else _image(rem, -1.0).reshape(height, width)
+    label_img = None if lab is None else _image(lab, 0).reshape(height, width)
+    mask = mask_flat.reshape(height, width)
+
+    sources = {"range": range_img, "x": xyz_img[..., 0], "y": xyz_img[..., 1], "z": xyz_img[..., 2]}
+    if rem_img is not None:
+        sources["remission"] = rem_img
+    maskf = mask.to(torch.float32)
+    image = torch.stack(
+        [(sources[c] - m) / s * maskf for c, m, s in zip(channels, means, stds, strict=True)], dim=0
+    )
+    return RangeImage(
+        image=image,
+        channels=channels,
+        range=range_img,
+        xyz=xyz_img,
+        remission=rem_img,
+        point_index=winner.reshape(height, width),
+        mask=mask,
+        labels=label_img,
+        rows=rows,
+        cols=cols,
+        point_range=point_range,
+    )
+
+
+def back_project(pixel_values: torch.Tensor, rows: ArrayLike, cols: ArrayLike) -> torch.Tensor:
+    """Value of each point's pixel: ``out[..., i] = pixel_values[..., rows[i], cols[i]]``.
+
+    Without post-processing an occluded point inherits the value of the closer point in its pixel
+    (the reference behaviour). Pass argmax labels ``[H, W]`` for per-point labels, or logits
+    ``[C, H, W]`` for per-point logits ``[C, N]``.
+
+    Args:
+        pixel_values: ``[..., H, W]``.
+        rows, cols: ``[N]`` pixel of each point (:attr:`RangeImage.rows`, :attr:`RangeImage.cols`).
+    Returns:
+        ``[..., N]``.
+    """
+    if pixel_values.ndim < 2:
+        raise InputArrayError(f"pixel_values: expected shape [..., H, W], got {list(pixel_values.shape)}")
+    r = _as_tensor(rows, "rows", pixel_values.device).to(torch.int64).reshape(-1)
+    c = _as_tensor(cols, "cols", pixel_values.device).to(torch.int64).reshape(-1)
+    if r.numel() != c.numel():
+        raise InputArrayError(f"rows/cols: expected the same length, got {r.numel()} and {c.numel()}")
+    h, w = pixel_values.shape[-2:]
+    if r.numel() and (int(r.min()) < 0 or int(r.max()) >= h or int(c.min()) < 0 or int(c.max()) >= w):
+        raise InputArrayError(f"rows/cols: pixel indices outside the {h} x {w} image")
+    return pixel_values[..., r, c]
+
+
+def back_project_labels(
+    projected: RangeImage,
+    pixel_predictions: torch.Tensor,
+    *,
+    knn: KnnParameters | bool | None = None,
+    num_classes: int | None = None,
+    wrap_columns: bool = True,
+) -> torch.Tensor:
+    """Labels ``[N]`` int64 for every point of ``projected`` from predictions on its range image.
+
+    Without ``knn`` every point takes its pixel's label (:func:`back_project`). With ``knn`` (True for
+    RangeNet++'s ``k 5, window 5, sigma 1, cutoff 1 m``, or a :class:`KnnParameters`) *every* point is
+    re-labelled, as in RangeNet++, by the range-weighted vote of
+    :func:`sphnet.projection.knn.knn_refine_labels` over the winners' range image; a point with no valid
+    vote keeps its pixel's label.
+
+    Args:
+        projected: the :class:`RangeImage` the predictions were made on.
+        pixel_predictions: ``[H, W]`` integer labels, or ``[C, H, W]`` scores (argmax over C is taken).
+        knn: kNN refinement parameters; None or False for plain back-projection.
+        num_classes: C for the vote; defaults to the score channels, required for label input with knn.
+        wrap_columns: the window wraps around the 360° seam (columns 0 and W-1 are neighbours); the
+            reference zero-pads instead (``wrap_columns=False``).
+    """
+    h, w = projected.range.shape
+    if not isinstance(pixel_predictions, torch.Tensor):
+        raise InputArrayError(
+            f"pixel_predictions: expected a torch tensor, got {type(pixel_predictions).__name__}"
+        )
+    if pixel_predictions.ndim == 3 and pixel_predictions.shape[1:] == (h, w):
+        num_classes = pixel_predictions.shape[0] if num_classes is None else num_classes
+        pixel_labels = pixel_predictions.argmax(dim=0)
+    elif pixel_predictions.shape == (h, w) and not pixel_predictions.dtype.is_floating_point:
+        pixel_labels = pixel_predictions.to(torch.int64)
+    else:
+        raise InputArrayError(
+            f"pixel_predictions: expected integer labels [{h}, {w}] or scores [C, {h}, {w}], "
+            f"got {list(pixel_predictions.shape)} {pixel_predictions.dtype}"
+        )
+    if knn is None or knn is False:
+        return back_project(pixel_labels, projected.rows, projected.cols)
+    params = KnnParameters() if knn is True else knn
+    if not isinstance(params, KnnParameters):
+        raise ConfigError(f"knn: expected True, False, None or KnnParameters, got {type(knn).__name__}")
+    if num_classes is None:
+        raise ConfigError("num_classes: required for kNN refinement of integer pixel labels")
+    device = pixel_labels.device
+    return knn_refine_labels(
+        projected.range.to(device),
+        pixel_labels,
+        projected.rows.to(device),
+        projected.cols.to(device),
+        projected.point_range.to(device),
+        num_classes,
+        k=params.k,
+        window=params.window,
+        sigma=params.sigma,
+        cutoff=params.cutoff,
+        wrap_columns=wrap_columns,
+    )
+
+
+def largest_field_of_view(profiles: Iterable[object]) -> tuple[float, float]:
+    """Largest vertical field of view of the training sensors: ``(max fov_up, min fov_down)`` in degrees.
+
+    SphNet projects every baseline into "the largest FoV of the LiDARs known during training".
+
+    Args:
+        profiles: objects with ``fov_up_deg`` and ``fov_down_deg`` attributes (e.g.
+            :class:`sphnet.data.sensors.SensorProfile`).
+    """
+    ups: list[float] = []
+    downs: list[float] = []
+    for i, profile in enumerate(profiles):
+        try:
+            ups.append(float(profile.fov_up_deg))  # type: ignore[attr-defined]
+            downs.append(float(profile.fov_down_deg))  # type: ignore[attr-defined]
+        except AttributeError as err:
+            raise ConfigError(
+                f"sensor profile {i} ({type(profile).__name__}): "
+                "expected attributes fov_up_deg and fov_down_deg"
+            ) from err
+    if not ups:
+        raise ConfigError("sensor profiles: expected at least one profile to compute the field of view")
+    return max(ups), min(downs)
+
+
+@dataclass(frozen=True)
+class RangeProjection:
+    """A fixed range-image geometry and input normalisation (see the module docstring).
+
+    Attributes:
+        height, width: image size in pixels (rows, columns).
+        fov_up_deg, fov_down_deg: vertical field of view in degrees (top and bottom edge).
+        channels: input channels, a subset of :data:`CHANNELS`.
+        mean, std: per-channel statistics in ``channels`` order (None: lidar-bonnetal's values).
+    """
+
+    height: int = 64
+    width: int = 2048
+    fov_up_deg: float = 3.0
+    fov_down_deg: float = -25.0
+    channels: tuple[str, ...] = ("range",)
+    mean: tuple[float, ...] | None = None
+    std: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        _check_geometry(self.height, self.width, self.fov_up_deg, self.fov_down_deg)
+        object.__setattr__(self, "channels", _check_channels(self.channels))
+        for name in ("mean", "std"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, tuple(float(v) for v in value))
+                if len(getattr(self, name)) != len(self.channels):
+                    raise ConfigError(
+                        f"range image {name}: expected {len(self.channels)} values, got {len(value)}"
+                    )
+
+    @classmethod
+    def from_sensor_profiles(cls, profiles: Iterable[object], **kwargs: object) -> RangeProjection:
+        """Projection with the largest field of view of ``profiles`` (:func:`largest_field_of_view`)."""
+        fov_up, fov_down = largest_field_of_view(profiles)
+        return cls(fov_up_deg=fov_up, fov_down_deg=fov_down, **kwargs)  # type: ignore[arg-type]
+
+    @property
+    def in_channels(self) -> int:
+        """Number of network input channels."""
+        return len(self.channels)
+
+    def project(
+        self, points: ArrayLike, remission: ArrayLike | None = None, labels: ArrayLike | None = None
+    ) -> RangeImage:
+        """:func:`project_points` with this geometry; ``points [N, 3]``."""
+        return project_points(
+            points,
+            height=self.height,
+            width=self.width,
+            fov_up_deg=self.fov_up_deg,
+            fov_down_deg=self.fov_down_deg,
+            remission=remission,
+            labels=labels,
+            channels=self.channels,
+            mean=self.mean,
+            std=self.std,
+        )
+
+    __call__ = project
+
+    def batch(
+        self,
+        clouds: Sequence[ArrayLike],
+        labels: Sequence[ArrayLike] | None = None,
+        remissions: Sequence[ArrayLike] | None = None,
+    ) -> RangeImageBatch:
+        """Project every cloud ``[N_i, 3]`` and stack the results (:class:`RangeImageBatch`)."""
+        for name, seq in (("labels", labels), ("remissions", remissions)):
+            if seq is not None and len(seq) != len(clouds):
+                raise InputArrayError(
+                    f"{name}: expected {len(clouds)} entries (one per cloud), got {len(seq)}"
+                )
+        if not clouds:
+            raise InputArrayError("clouds: expected at least one point cloud")
+        scans = tuple(
+            self.project(
+                cloud,
+                remission=None if remissions is None else remissions[i],
+                labels=None if labels is None else labels[i],
+            )
+            for i, cloud in enumerate(clouds)
+        )
+        stacked_labels = None if labels is None else torch.stack([s.labels for s in scans])  # type: ignore[misc]
+        return RangeImageBatch(
+            image=torch.stack([s.image for s in scans]),
+            mask=torch.stack([s.mask for s in scans]),
+            labels=stacked_labels,
+            scans=scans,
+        )
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain dict for checkpoints and configs (the input contract travels with the weights)."""
+        return {
+            "height": self.height,
+            "width": self.width,
+            "fov_up_deg": self.fov_up_deg,
+            "fov_down_deg": self.fov_down_deg,
+            "channels": list(self.channels),
+            "mean": list(self._statistics(self.mean, BONNETAL_MEAN)),
+            "std": list(self._statistics(self.std, BONNETAL_STD)),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, object]) -> RangeProjection:
+        """Inverse of :meth:`to_dict`; raises ConfigError on unknown keys."""
+        known = {"height", "width", "fov_up_deg", "fov_down_deg", "channels", "mean", "std"}
+        if not isinstance(data, Mapping) or not set(data) <= known:
+            extra = sorted(set(data) - known) if isinstance(data, Mapping) else data
+            raise ConfigError(f"range projection: unknown keys {extra} (known: {sorted(known)})")
+        kwargs = dict(data)
+        if "channels" in kwargs:
+            kwargs["channels"] = tuple(kwargs["channels"])  # type: ignore[arg-type]
+        return cls(**kwargs)  # type: ignore[arg-type]
+
+    def _statistics(
+        self, values: tuple[float, ...] | None, default: Mapping[str, float]
+    ) -> tuple[float, ...]:
+        return tuple(default[c] for c in self.channels) if values is None else values
+
+    def pixel_coordinates(self, points: ArrayLike) -> tuple[torch.Tensor, torch.Tensor]:
+        """:func:`pixel_coordinates` with this geometry; ``(rows [N], cols [N])``."""
+        return pixel_coordinates(points, self.height, self.width, self.fov_up_deg, self.fov_down_deg)
+
+    def back_project(self, pixel_values: torch.Tensor, projected: RangeImage) -> torch.Tensor:
+        """:func:`back_project` at the pixels of ``projected``; ``[..., H, W] -> [..., N]``."""
+        return back_project(pixel_values, projected.rows, projected.cols)
+
+    def back_project_labels(
+        self,
+        projected: RangeImage,
+        pixel_predictions: torch.Tensor,
+        *,
+        knn: KnnParameters | bool | None = None,
+        num_classes: int | None = None,
+    ) -> torch.Tensor:
+        """:func:`back_project_labels` (columns wrap: the image spans 360°); ``-> [N]`` int64."""
+        return back_project_labels(projected, pixel_predictions, knn=knn, num_classes=num_classes)

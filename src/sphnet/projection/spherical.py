@@ -1,0 +1,744 @@
+"""Point clouds to the SOFT grid of bandwidth b and back (exact binning, closest point per cell).
+
+Conventions:
+    Points `[N, 3]` are (x, y, z) in metres in the sensor frame (right-handed, z up), the sphere centred on
+    the sensor origin; no antipodal flip. A point's direction is
+    omega = (sin(beta) cos(alpha), sin(beta) sin(alpha), cos(beta)) with polar angle beta = arccos(z / r) in
+    [0, pi] and azimuth alpha = atan2(y, x) mod 2 pi, so +x at z = 0 lands at alpha = 0, beta = pi/2, which is
+    the lower edge of beta bin b: cell (b, 0), flat index 2b^2, of a bandwidth-b grid.
+    Grid (``sphnet.harmonics.dh_grid``): beta_j = pi (2j+1) / (4b), alpha_k = 2 pi k / (2b), j, k < 2b;
+    images are `[.., beta, alpha]` = `[.., 2b, 2b]`, flat cell index = j * 2b + k.
+
+Binning: beta bin j covers [pi j / (2b), pi (j+1) / (2b)) (beta = pi goes to the last bin); alpha bin k covers
+[alpha_k - pi/(2b), alpha_k + pi/(2b)) modulo 2 pi; points on the z axis (x = y = 0) take alpha bin 0. Each
+point falls into exactly one cell. Per cell the point with the smallest range r = |p| wins (ties: the lowest
+point index). Channels of the grid `[2, 2b, 2b]`: 0 = normalised range (r - mean) / std of the winner in
+occupied cells, 0 in empty cells; 1 = occupancy (1 / 0). A cell's label is its winner's label, or 0 (ignore)
+when the winner is farther than ``max_label_range`` (50 m by default, as the original).
+
+Identical on CPU and CUDA: ranges and bins are evaluated in float32 (float64 input is rounded first) with
+correctly rounded operations only (+, *, /, sqrt, |.|, copysign, comparisons), which IEEE 754 makes the same
+on every device. Each angle is replaced by a pseudo-angle with the same order, t_beta = z / (|z| + rho) and
+t_alpha = y / copysign(|x| + |y|, x) per half plane; a lookup table on t names the nearest bin edge and one
+comparison with that edge's tabulated t decides between the two bins beside it (bucketing by t, accurate to
+about 1e-7 rad). The closest point per cell is one scatter-amin of an int64 key (float32 range bits, point
+index), which also breaks ties by index. Cost O(N + (2b)^2), no sorting.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from sphnet.errors import ConfigError, InputArrayError
+from sphnet.projection.knn import KnnParameters, knn_refine_labels
+
+__all__ = [
+    "DEFAULT_MAX_LABEL_RANGE",
+    "RangeNormalization",
+    "SphericalBatch",
+    "SphericalProjection",
+    "SphericalSample",
+    "back_project_labels",
+    "grid_directions",
+    "grid_to_points",
+    "points_to_grid",
+    "points_to_grid_batch",
+    "range_normalization_from_clouds",
+]
+
+DEFAULT_MAX_LABEL_RANGE = 50.0
+"""Cells whose winner is farther than this (metres) get label 0, as in the original label generation."""
+
+_INDEX_BITS = 31  # low bits of the per-cell key hold the point index, so N < 2^31
+_INDEX_MASK = (1 << _INDEX_BITS) - 1
+_EMPTY_KEY = torch.iinfo(torch.int64).max
+
+
+@dataclass(frozen=True)
+class RangeNormalization:
+    """Affine normalisation of the range channel, r -> (r - mean) / std; travels with the model.
+
+    The defaults are the range statistics that RangeNet++ ships for SemanticKITTI HDL-64 scans
+    (mean 12.12 m, std 12.32 m, lidar-bonnetal configs); compute your own with
+    :func:`range_normalization_from_clouds`.
+    """
+
+    mean: float = 12.12
+    std: float = 12.32
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.mean, int | float) and math.isfinite(self.mean)):
+            raise ConfigError(
+                f"range normalization mean: expected a finite number of metres, got {self.mean!r}"
+            )
+        if not (isinstance(self.std, int | float) and math.isfinite(self.std) and self.std > 0):
+            raise ConfigError(
+                f"range normalization std: expected a positive number of metres, got {self.std!r}"
+            )
+
+    def apply(self, ranges: torch.Tensor) -> torch.Tensor:
+        """(r - mean) / std for ranges `[...]` in metres.
+
+        Computed as (r - mean) * (1 / std) with the reciprocal taken in float64: CUDA replaces a division
+        by a scalar with this product anyway, so writing it out keeps CPU and CUDA results identical.
+        """
+        return (ranges - self.mean) * (1.0 / self.std)
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain dict for checkpoints and configs."""
+        return {"mean": float(self.mean), "std": float(self.std)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, float]) -> RangeNormalization:
+        """Inverse of :meth:`to_dict`; raises ConfigError on missing or extra keys."""
+        if not isinstance(data, dict) or set(data) != {"mean", "std"}:
+            raise ConfigError(
+                f"range normalization: expected a mapping with keys 'mean' and 'std', got {data!r}"
+            )
+        return cls(mean=float(data["mean"]), std=float(data["std"]))
+
+
+@dataclass(frozen=True)
+class SphericalSample:
+    """One cloud on the SOFT grid of bandwidth b (all tensors on the device of the input).
+
+    Attributes:
+        bandwidth: b.
+        grid: `[2, 2b, 2b]` float32 (normalised range, occupancy) over (beta, alpha).
+        cell_index: `[N]` int64 flat cell of every point, beta_idx * 2b + alpha_idx.
+        cell_winner: `[(2b)^2]` int64 index of the point that won each cell, -1 if empty.
+        won_cell: `[N]` bool, the point won its cell.
+        point_range: `[N]` float32 range of every point in metres.
+        cell_range: `[2b, 2b]` float32 range of each cell's winner in metres, 0 if empty.
+        cell_labels: `[2b, 2b]` int64 labels of the winners (0 if empty or beyond the label range), or None.
+    """
+
+    bandwidth: int
+    grid: torch.Tensor
+    cell_index: torch.Tensor
+    cell_winner: torch.Tensor
+    won_cell: torch.Tensor
+    point_range: torch.Tensor
+    cell_range: torch.Tensor
+    cell_labels: torch.Tensor | None
+
+    @property
+    def num_points(self) -> int:
+        return int(self.cell_index.numel())
+
+    @property
+    def occupancy(self) -> torch.Tensor:
+        """`[2b, 2b]` bool, the cell holds a point."""
+        return self.grid[1] > 0
+
+    def cell_rows_cols(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(beta_idx, alpha_idx) `[N]` each, the grid row and column of every point."""
+        n_alpha = 2 * self.bandwidth
+        return self.cell_index // n_alpha, self.cell_index % n_alpha
+
+    def to_points(self, cell_values: torch.Tensor) -> torch.Tensor:
+        """Per-point values `[..., N]` from cell values `[..., 2b, 2b]` (see :func:`grid_to_points`)."""
+        return grid_to_points(cell_values, self.cell_index)
+
+
+@dataclass(frozen=True)
+class SphericalBatch:
+    """Several clouds on one grid: stacked tensors plus the per-cloud samples (whose grids are views).
+
+    Attributes:
+        grid: `[batch, 2, 2b, 2b]` float32.
+        cell_labels: `[batch, 2b, 2b]` int64, or None when no labels were given.
+        samples: one :class:`SphericalSample` per cloud, in input order.
+    """
+
+    grid: torch.Tensor
+    cell_labels: torch.Tensor | None
+    samples: tuple[SphericalSample, ...]
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+
+def _check_bandwidth(bandwidth: int) -> int:
+    if isinstance(bandwidth, bool) or not isinstance(bandwidth, int) or bandwidth < 1:
+        raise ConfigError(f"bandwidth: expected a positive int (e.g. 50), got {bandwidth!r}")
+    return bandwidth
+
+
+def _check_max_label_range(max_label_range: float | None) -> float | None:
+    if max_label_range is None:
+        return None
+    if not (
+        isinstance(max_label_range, int | float) and max_label_range > 0 and not math.isnan(max_label_range)
+    ):
+        raise ConfigError(
+            f"max_label_range: expected a positive number of metres or None, got {max_label_range!r}"
+        )
+    return float(max_label_range)
+
+
+def _as_points(points: object, name: str = "points") -> torch.Tensor:
+    """Validated float32 tensor `[N, 3]` (numpy input goes to the CPU; torch input keeps its device)."""
+    if isinstance(points, np.ndarray):
+        if points.dtype.kind not in "fiu":
+            raise InputArrayError(f"{name}: expected a real-valued array [N, 3], got dtype {points.dtype}")
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise InputArrayError(
+                f"{name}: expected shape [N, 3] (x, y, z), got {list(points.shape)}; select the coordinates "
+                "first, e.g. points[:, :3]"
+            )
+        tensor = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))
+    elif isinstance(points, torch.Tensor):
+        if points.dtype.is_complex or points.dtype == torch.bool:
+            raise InputArrayError(f"{name}: expected a real-valued tensor [N, 3], got dtype {points.dtype}")
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise InputArrayError(
+                f"{name}: expected shape [N, 3] (x, y, z), got {list(points.shape)}; select the coordinates "
+                "first, e.g. points[:, :3]"
+            )
+        tensor = points.detach().to(torch.float32)
+    else:
+        raise InputArrayError(
+            f"{name}: expected a numpy array or torch tensor [N, 3], got {type(points).__name__}"
+        )
+    if tensor.shape[0] == 0:
+        raise InputArrayError(f"{name}: the cloud is empty (shape [0, 3]); at least one point is needed")
+    if tensor.shape[0] >= _INDEX_MASK:
+        raise InputArrayError(
+            f"{name}: fewer than {_INDEX_MASK} points per call are supported, got {tensor.shape[0]}"
+        )
+    return tensor
+
+
+def _as_labels(labels: object, num_points: int, device: torch.device, name: str = "labels") -> torch.Tensor:
+    """Validated int64 tensor `[N]` of non-negative labels on ``device``."""
+    if isinstance(labels, np.ndarray):
+        if labels.dtype.kind not in "iu":
+            raise InputArrayError(f"{name}: expected an integer array [N], got dtype {labels.dtype}")
+        tensor = torch.from_numpy(np.ascontiguousarray(labels, dtype=np.int64))
+    elif isinstance(labels, torch.Tensor):
+        if labels.dtype.is_floating_point or labels.dtype.is_complex or labels.dtype == torch.bool:
+            raise InputArrayError(f"{name}: expected an integer tensor [N], got dtype {labels.dtype}")
+        tensor = labels.detach().to(torch.int64)
+    else:
+        raise InputArrayError(
+            f"{name}: expected a numpy array or torch tensor [N], got {type(labels).__name__}"
+        )
+    if tensor.ndim != 1 or tensor.shape[0] != num_points:
+        raise InputArrayError(
+            f"{name}: expected shape [{num_points}] (one per point), got {list(tensor.shape)}"
+        )
+    if int(tensor.min()) < 0:
+        raise InputArrayError(f"{name}: expected non-negative class ids, got minimum {int(tensor.min())}")
+    return tensor.to(device)
+
+
+@dataclass(frozen=True)
+class _BinTables:
+    """Lookup tables of one bandwidth on one device (:func:`_bin_tables`), indexed by pseudo-angle step."""
+
+    beta_steps: int
+    beta_below: torch.Tensor  # [beta_steps + 1] int32, bin below the step's edge e: e - 1
+    beta_bound: torch.Tensor  # [beta_steps + 1] float32, t_beta of that edge (+inf for e = 0, -inf for 2b)
+    alpha_steps: int
+    alpha_below: torch.Tensor  # [2 (alpha_steps + 1)] int32, bin below the step's edge: (e - 1) mod 2b
+    alpha_jump: torch.Tensor  # [2 (alpha_steps + 1)] int32, (bin above) - (bin below): 1, or 1 - 2b at 2 pi
+    alpha_bound: torch.Tensor  # [2 (alpha_steps + 1)] float32, t_alpha of that edge (+-inf outside the half)
+
+
+@functools.lru_cache(maxsize=32)
+def _bin_tables(b: int, device: torch.device) -> _BinTables:
+    """Edge tables for the binning of :func:`_cells_and_ranges`, built in float64.
+
+    Pseudo-angles, computed from the point with correctly rounded operations only:
+      t_beta = z / (|z| + rho) in [-1, 1], strictly decreasing in beta, |dt/dbeta| >= 1/2;
+      t_alpha = y / copysign(|x| + |y|, x) in [-1, 1] on each half plane (sign bit of x clear: alpha in
+      [-pi/2, pi/2]; set: alpha in [pi/2, 3 pi/2]), strictly increasing in alpha, |dt/dalpha| >= 1/2.
+    A step of t is 1/(4b) (beta) or 1/(2b) (alpha), less than half the smallest edge spacing in t (pi/(4b),
+    pi/(2b)), so the edge e nearest a step's centre is within one bin of every point of that step and the bin
+    is e - 1 or e by one comparison with the edge's own t: beta >= beta_e <=> t_beta <= T_e, and
+    alpha >= theta_e <=> t_alpha >= T_e.
+    """
+    two_b = 2 * b
+    # Edge values are made exact where the maths is: T = 0 at the equator, T(pi - beta) = -T(beta), and +-1
+    # on the half-plane boundaries, so that points exactly on an axis follow the [lower, upper) rule.
+    e = torch.arange(two_b + 1, dtype=torch.float64)
+    c, s = torch.cos(e * (math.pi / two_b)), torch.sin(e * (math.pi / two_b))
+    edge_t = c / (c.abs() + s)
+    edge_t[b] = 0.0
+    edge_t[b + 1 :] = -edge_t[:b].flip(0)
+    edge_t[0], edge_t[two_b] = math.inf, -math.inf  # beta >= 0 always; beta = pi stays in bin 2b - 1
+    beta_steps = 8 * b
+    t = ((torch.arange(beta_steps + 1, dtype=torch.float64) + 0.5) / (beta_steps / 2) - 1).clamp(-1, 1)
+    beta_edge = torch.round(torch.atan2(1 - t.abs(), t) * (two_b / math.pi)).clamp(0, two_b).long()
+    beta_bound = edge_t[beta_edge]
+
+    alpha_steps = 4 * b
+    t = ((torch.arange(alpha_steps + 1, dtype=torch.float64) + 0.5) / (alpha_steps / 2) - 1).clamp(-1, 1)
+    below, jump, bound = [], [], []
+    for half, (low, high) in enumerate([(-math.pi / 2, math.pi / 2), (math.pi / 2, 3 * math.pi / 2)]):
+        sign = 1.0 if half == 0 else -1.0
+        centre = torch.atan2(sign * t, sign * (1 - t.abs()))
+        if half == 1:
+            centre = centre.remainder(2 * math.pi)
+        edge = torch.floor(centre * (b / math.pi)) + 1  # nearest edge (2e - 1) pi / (2b)
+        theta = (2 * edge - 1) * (math.pi / two_b)
+        edge_t = sign * torch.sin(theta) / (torch.cos(theta).abs() + torch.sin(theta).abs())
+        edge_t = torch.where((theta - low).abs() < 1e-9, -1.0, edge_t)
+        edge_t = torch.where((theta - high).abs() < 1e-9, 1.0, edge_t)
+        edge_t = torch.where(theta > high + 1e-9, math.inf, edge_t)
+        edge_t = torch.where(theta < low - 1e-9, -math.inf, edge_t)
+        low_bin = (edge - 1).remainder(two_b)
+        below.append(low_bin)
+        jump.append(edge.remainder(two_b) - low_bin)
+        bound.append(edge_t)
+
+    def f32(x: torch.Tensor) -> torch.Tensor:
+        return x.to(device=device, dtype=torch.float32)
+
+    def i32(x: torch.Tensor) -> torch.Tensor:
+        return x.to(device=device, dtype=torch.int32)
+
+    return _BinTables(
+        beta_steps=beta_steps,
+        beta_below=i32(beta_edge - 1),
+        beta_bound=f32(beta_bound),
+        alpha_steps=alpha_steps,
+        alpha_below=i32(torch.cat(below)),
+        alpha_jump=i32(torch.cat(jump)),
+        alpha_bound=f32(torch.cat(bound)),
+    )
+
+
+def _cells_and_ranges(points: torch.Tensor, b: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Flat cell index `[N]` int64 and range `[N]` float32 of validated float32 points `[N, 3]`."""
+    # Contiguous coordinate rows: elementwise ops on strided views are several times slower, and on the
+    # CPU numpy's transposing copy is faster than torch's.
+    if points.device.type == "cpu":
+        x, y, z = torch.from_numpy(np.ascontiguousarray(points.numpy().T))
+    else:
+        x, y, z = points.T.contiguous()
+    rho2 = x * x + y * y
+    r = torch.sqrt(rho2 + z * z)
+    low, high = torch.aminmax(r)  # NaN propagates, so one pass checks all three conditions
+    if not (float(low) > 0 and float(high) < math.inf):
+        n_bad = int((~((r > 0) & (r < math.inf))).sum())
+        raise InputArrayError(
+            f"points: {n_bad} of {r.numel()} points are at the origin or not finite (NaN/inf, or beyond "
+            "float32 range); drop them before projecting (the file readers do so and count them in the "
+            "metadata)"
+        )
+    rho = torch.sqrt(rho2)
+    tab = _bin_tables(b, points.device)
+    # beta: the step of t_beta names an edge e; bin e - 1, or e when t_beta <= T_e (beta >= beta_e).
+    t = z / z.abs().add_(rho)
+    step = (t + 1.0).mul_(tab.beta_steps / 2).to(torch.int32)
+    beta_idx = tab.beta_below.index_select(0, step).add_(t <= tab.beta_bound.index_select(0, step))
+    # alpha: the same per half plane; bin below the edge, plus the jump when t_alpha >= T_e.
+    t = y / torch.copysign(x.abs().add_(y.abs()).clamp_min_(1e-30), x)  # x = y = 0: t = 0 (fixed below)
+    step = (t + 1.0).mul_(tab.alpha_steps / 2).to(torch.int32)
+    step.add_(torch.signbit(x), alpha=tab.alpha_steps + 1)  # second half plane
+    jump = tab.alpha_jump.index_select(0, step).mul_(t >= tab.alpha_bound.index_select(0, step))
+    alpha_idx = tab.alpha_below.index_select(0, step).add_(jump)
+    if float(rho.amin()) == 0:  # on the z axis alpha = atan2(0, 0) = 0
+        alpha_idx = torch.where(rho > 0, alpha_idx, 0)
+    return beta_idx.mul_(2 * b).add_(alpha_idx).to(torch.int64), r
+
+
+def _closest_per_cell(cell: torch.Tensor, r: torch.Tensor, num_cells: int) -> torch.Tensor:
+    """Winning point per cell `[num_cells]` int64 (-1 if empty): smallest range, then lowest index."""
+    # r > 0 and finite, so its float32 bits as int are positive and ordered like r.
+    key = r.view(torch.int32).to(torch.int64).bitwise_left_shift_(_INDEX_BITS)
+    key.bitwise_or_(torch.arange(cell.numel(), device=cell.device, dtype=torch.int64))
+    best = torch.full((num_cells,), _EMPTY_KEY, dtype=torch.int64, device=cell.device)
+    best.scatter_reduce_(0, cell, key, reduce="amin", include_self=True)
+    winner = best.bitwise_and_(_INDEX_MASK)  # an empty cell keeps _EMPTY_KEY, whose low bits are the mask
+    return winner.masked_fill_(winner == _INDEX_MASK, -1)
+
+
+def _assemble(
+    b: int,
+    cell: torch.Tensor,
+    r: torch.Tensor,
+    winner: torch.Tensor,
+    labels: torch.Tensor | None,
+    normalization: RangeNormalization,
+    max_label_range: float | None,
+) -> SphericalSample:
+    """Grid, cell ranges and labels of one cloud from its cells, ranges and winners."""
+    n_cells = (2 * b) ** 2
+    device = cell.device
+    # Work on the occupied cells only: at most min(N, (2b)^2) of them.
+    occupied = torch.nonzero(winner >= 0).squeeze(1)  # [M] flat cells
+    winners = winner.index_select(0, occupied)  # [M] point indices
+    winner_range = r.index_select(0, winners)  # [M]
+    cell_range = torch.zeros(n_cells, device=device).index_copy_(0, occupied, winner_range)
+    grid = torch.zeros((2, n_cells), device=device)
+    grid[0].index_copy_(0, occupied, normalization.apply(winner_range))
+    grid[1].index_fill_(0, occupied, 1.0)
+    won = torch.zeros(cell.numel(), dtype=torch.bool, device=device).index_fill_(0, winners, True)
+    cell_labels = None
+    if labels is not None:
+        winner_label = labels.index_select(0, winners)
+        if max_label_range is not None:
+            winner_label = torch.where(winner_range <= max_label_range, winner_label, 0)
+        cell_labels = torch.zeros(n_cells, dtype=torch.int64, device=device)
+        cell_labels = cell_labels.index_copy_(0, occupied, winner_label).reshape(2 * b, 2 * b)
+    return SphericalSample(
+        bandwidth=b,
+        grid=grid.reshape(2, 2 * b, 2 * b),
+        cell_index=cell,
+        cell_winner=winner,
+        won_cell=won,
+        point_range=r,
+        cell_range=cell_range.reshape(2 * b, 2 * b),
+        cell_labels=cell_labels,
+    )
+
+
+def points_to_grid(
+    points: torch.Tensor | np.ndarray,
+    bandwidth: int,
+    *,
+    labels: torch.Tensor | np.ndarray | None = None,
+    normalization: RangeNormalization | None = None,
+    max_label_range: float | None = DEFAULT_MAX_LABEL_RANGE,
+) -> SphericalSample:
+    """Bin a cloud onto the SOFT grid of bandwidth b; the closest point wins each cell (module docstring).
+
+    grid[0, j, k] = (r_w - mean) / std and grid[1, j, k] = 1 for the winner w of cell (j, k), both 0 if empty,
+    where r_w = min over points p in cell (j, k) of |p|.
+
+    Args:
+        points: `[N, 3]` (x, y, z) in metres, numpy or torch (torch keeps its device).
+        bandwidth: b; the grid is 2b x 2b.
+        labels: `[N]` non-negative integer labels, or None.
+        normalization: range normalisation; None = :class:`RangeNormalization` defaults.
+        max_label_range: winners farther than this (metres) label their cell 0; None keeps every label.
+
+    Returns:
+        :class:`SphericalSample` (grid `[2, 2b, 2b]`, cell_index `[N]`, cell_winner `[(2b)^2]`, ...).
+
+    Raises:
+        InputArrayError: wrong shape or dtype, empty cloud, points at the origin or not finite.
+        ConfigError: invalid bandwidth, normalisation or label range.
+    """
+    b = _check_bandwidth(bandwidth)
+    max_label_range = _check_max_label_range(max_label_range)
+    normalization = RangeNormalization() if normalization is None else normalization
+    pts = _as_points(points)
+    lab = None if labels is None else _as_labels(labels, pts.shape[0], pts.device)
+    cell, r = _cells_and_ranges(pts, b)
+    winner = _closest_per_cell(cell, r, (2 * b) ** 2)
+    return _assemble(b, cell, r, winner, lab, normalization, max_label_range)
+
+
+def points_to_grid_batch(
+    clouds: Sequence[torch.Tensor | np.ndarray],
+    bandwidth: int,
+    *,
+    labels: Sequence[torch.Tensor | np.ndarray] | None = None,
+    normalization: RangeNormalization | None = None,
+    max_label_range: float | None = DEFAULT_MAX_LABEL_RANGE,
+) -> SphericalBatch:
+    """:func:`points_to_grid` for several clouds at once (one scatter over all points).
+
+    Args:
+        clouds: clouds `[N_i, 3]`, all on one device.
+        bandwidth, normalization, max_label_range: as :func:`points_to_grid`.
+        labels: one `[N_i]` label array per cloud, or None.
+
+    Returns:
+        :class:`SphericalBatch` with grid `[batch, 2, 2b, 2b]` and per-cloud samples (same values as
+        calling :func:`points_to_grid` on each cloud).
+    """
+    b = _check_bandwidth(bandwidth)
+    max_label_range = _check_max_label_range(max_label_range)
+    normalization = RangeNormalization() if normalization is None else normalization
+    if isinstance(clouds, np.ndarray | torch.Tensor) or not isinstance(clouds, Sequence) or len(clouds) == 0:
+        raise InputArrayError("clouds: expected a non-empty list of point arrays [N_i, 3]")
+    pts = [_as_points(c, f"clouds[{i}]") for i, c in enumerate(clouds)]
+    device = pts[0].device
+    if any(p.device != device for p in pts):
+        raise InputArrayError(
+            f"clouds: expected every cloud on one device, got {sorted({str(p.device) for p in pts})}"
+        )
+    if labels is not None:
+        if isinstance(labels, np.ndarray | torch.Tensor) or len(labels) != len(pts):
+            raise InputArrayError(f"labels: expected a list of {len(pts)} label arrays (one per cloud)")
+        labs: list[torch.Tensor | None] = [
+            _as_labels(lab, p.shape[0], device, f"labels[{i}]")
+            for i, (lab, p) in enumerate(zip(labels, pts, strict=True))
+        ]
+    else:
+        labs = [None] * len(pts)
+    sizes = [p.shape[0] for p in pts]
+    if sum(sizes) >= _INDEX_MASK:
+        raise InputArrayError(
+            f"clouds: fewer than {_INDEX_MASK} points per call are supported, got {sum(sizes)}"
+        )
+    n_cells = (2 * b) ** 2
+    cell, r = _cells_and_ranges(torch.cat(pts), b)
+    cloud_id = torch.repeat_interleave(
+        torch.arange(len(pts), device=device), torch.tensor(sizes, device=device)
+    )
+    winners = _closest_per_cell(cell + cloud_id * n_cells, r, n_cells * len(pts)).reshape(len(pts), n_cells)
+    starts = np.concatenate([[0], np.cumsum(sizes)]).tolist()
+    samples = []
+    for i in range(len(pts)):
+        lo, hi = starts[i], starts[i + 1]
+        winner = torch.where(winners[i] >= 0, winners[i] - lo, -1)
+        samples.append(_assemble(b, cell[lo:hi], r[lo:hi], winner, labs[i], normalization, max_label_range))
+    grid = torch.stack([s.grid for s in samples])
+    cell_labels = None if labels is None else torch.stack([s.cell_labels for s in samples])  # type: ignore[misc]
+    samples = [
+        SphericalSample(
+            bandwidth=b,
+            grid=grid[i],
+            cell_index=s.cell_index,
+            cell_winner=s.cell_winner,
+            won_cell=s.won_cell,
+            point_range=s.point_range,
+            cell_range=s.cell_range,
+            cell_labels=None if cell_labels is None else cell_labels[i],
+        )
+        for i, s in enumerate(samples)
+    ]
+    return SphericalBatch(grid=grid, cell_labels=cell_labels, samples=tuple(samples))
+
+
+def grid_to_points(cell_values: torch.Tensor, cell_index: torch.Tensor) -> torch.Tensor:
+    """Per-point values from cell values: out[..., i] = cell_values[..., j_i, k_i], (j_i, k_i) the cell of i.
+
+    Args:
+        cell_values: `[..., H, W]` (labels `[2b, 2b]`, logits `[C, 2b, 2b]`, ...).
+        cell_index: `[N]` flat cell of every point, row * W + col (``SphericalSample.cell_index``).
+
+    Returns:
+        `[..., N]`, same dtype and device as ``cell_values``.
+    """
+    if not isinstance(cell_values, torch.Tensor) or cell_values.ndim < 2:
+        raise InputArrayError(
+            f"cell_values: expected a tensor [..., H, W], got {getattr(cell_values, 'shape', cell_values)!r}"
+        )
+    if not isinstance(cell_index, torch.Tensor) or cell_index.ndim != 1:
+        raise InputArrayError(
+            f"cell_index: expected an int64 tensor [N], got {getattr(cell_index, 'shape', cell_index)!r}"
+        )
+    if cell_index.dtype.is_floating_point or cell_index.dtype.is_complex or cell_index.dtype == torch.bool:
+        raise InputArrayError(f"cell_index: expected integer cell indices, got {cell_index.dtype}")
+    n_cells = cell_values.shape[-2] * cell_values.shape[-1]
+    if cell_index.numel():
+        low, high = torch.aminmax(cell_index)
+        if int(low) < 0 or int(high) >= n_cells:
+            raise InputArrayError(
+                f"cell_index: values must lie in [0, {n_cells}) for cell_values {list(cell_values.shape)}, "
+                f"got [{int(low)}, {int(high)}]; was the sample made at another bandwidth?"
+            )
+    flat = cell_values.reshape(*cell_values.shape[:-2], n_cells)
+    return flat.index_select(-1, cell_index.to(device=cell_values.device, dtype=torch.int64))
+
+
+def _argmax_channels(scores: torch.Tensor) -> torch.Tensor:
+    """torch.argmax(scores, dim=0) for scores `[C, H, W]` (first maximum wins), via fast reductions.
+
+    argmax over a leading dimension takes a slow path on the CPU; amax does not. first = C - max_c (C - c)
+    over the channels c that reach the maximum.
+    """
+    best = scores.amax(dim=0)
+    if bool(torch.isnan(best).any()):
+        return scores.argmax(dim=0)
+    channels = scores.shape[0]
+    if channels > 255:
+        return scores.argmax(dim=0)
+    rank = torch.arange(channels, 0, -1, device=scores.device).to(torch.uint8)[:, None, None]  # C - c
+    reached = (scores == best).to(torch.uint8).mul_(rank)
+    return channels - reached.amax(dim=0).to(torch.int64)
+
+
+def back_project_labels(
+    sample: SphericalSample,
+    cell_predictions: torch.Tensor,
+    *,
+    knn: KnnParameters | bool | None = None,
+    num_classes: int | None = None,
+) -> torch.Tensor:
+    """Labels `[N]` int64 for every point of ``sample`` from predictions on its grid.
+
+    Every point takes its cell's label; with ``knn``, points that lost their cell are re-labelled by the
+    range-weighted kNN vote of :func:`sphnet.projection.knn.knn_refine_labels` over the grid (alpha wraps,
+    beta does not), using the winners' ranges as the range image.
+
+    Args:
+        sample: the :class:`SphericalSample` the predictions were made on.
+        cell_predictions: `[2b, 2b]` integer labels, or `[C, 2b, 2b]` scores (argmax over C is taken).
+        knn: refinement parameters (True for RangeNet++'s defaults), or None / False for plain
+            back-projection.
+        num_classes: C for the vote; defaults to the score channels, required for label input with knn.
+    """
+    n = 2 * sample.bandwidth
+    if not isinstance(cell_predictions, torch.Tensor):
+        raise InputArrayError(
+            f"cell_predictions: expected a torch tensor, got {type(cell_predictions).__name__}"
+        )
+    if cell_predictions.ndim == 3 and cell_predictions.shape[1:] == (n, n):
+        num_classes = cell_predictions.shape[0] if num_classes is None else num_classes
+        cell_labels = _argmax_channels(cell_predictions)
+    elif cell_predictions.shape == (n, n) and not cell_predictions.dtype.is_floating_point:
+        cell_labels = cell_predictions.to(torch.int64)
+    else:
+        raise InputArrayError(
+            f"cell_predictions: expected integer labels [{n}, {n}] or scores [C, {n}, {n}] for bandwidth "
+            f"{sample.bandwidth}, got {list(cell_predictions.shape)} {cell_predictions.dtype}"
+        )
+    labels = grid_to_points(cell_labels, sample.cell_index)
+    if knn is None or knn is False:
+        return labels
+    knn = KnnParameters() if knn is True else knn
+    if not isinstance(knn, KnnParameters):
+        raise ConfigError(f"knn: expected True, False, None or KnnParameters, got {type(knn).__name__}")
+    if num_classes is None:
+        raise ConfigError("num_classes: required for kNN refinement of integer cell labels")
+    lost = torch.nonzero(~sample.won_cell.to(labels.device)).squeeze(1)
+    if lost.numel() == 0:
+        return labels
+    cell = sample.cell_index.to(labels.device)[lost]
+    labels[lost] = knn_refine_labels(
+        sample.cell_range.to(labels.device),
+        cell_labels,
+        cell // n,
+        cell % n,
+        sample.point_range.to(labels.device)[lost],
+        num_classes,
+        k=knn.k,
+        window=knn.window,
+        sigma=knn.sigma,
+        cutoff=knn.cutoff,
+        wrap_columns=True,
+    )
+    return labels
+
+
+def grid_directions(bandwidth: int) -> torch.Tensor:
+    """Unit vectors of the cell centres `[2b, 2b, 3]` float64: omega(beta_j, alpha_k) from ``dh_grid``."""
+    from sphnet.harmonics import dh_grid  # only here, so that importing projection stays light
+
+    beta, alpha = dh_grid(_check_bandwidth(bandwidth))
+    b_, a_ = torch.meshgrid(beta, alpha, indexing="ij")
+    return torch.stack([torch.sin(b_) * torch.cos(a_), torch.sin(b_) * torch.sin(a_), torch.cos(b_)], dim=-1)
+
+
+def range_normalization_from_clouds(
+    clouds: Iterable[torch.Tensor | np.ndarray], bandwidth: int
+) -> RangeNormalization:
+    """Mean and (population) std of the winners' ranges over the occupied cells of all ``clouds``.
+
+    mean = sum_c r_c / n, std = sqrt(sum_c r_c^2 / n - mean^2) over every occupied cell c of every cloud,
+    accumulated in float64 (these are the values the network's range channel sees).
+    """
+    b = _check_bandwidth(bandwidth)
+    total, total_sq, count = 0.0, 0.0, 0
+    for i, cloud in enumerate(clouds):
+        pts = _as_points(cloud, f"clouds[{i}]")
+        cell, r = _cells_and_ranges(pts, b)
+        winner = _closest_per_cell(cell, r, (2 * b) ** 2)
+        ranges = r[winner[winner >= 0]].to(torch.float64)
+        total += float(ranges.sum())
+        total_sq += float((ranges * ranges).sum())
+        count += int(ranges.numel())
+    if count == 0:
+        raise InputArrayError("clouds: expected at least one cloud to compute the range normalization")
+    mean = total / count
+    std = math.sqrt(max(total_sq / count - mean * mean, 0.0))
+    if not std > 0:
+        raise InputArrayError(
+            f"clouds: all occupied cells have the same range ({mean} m); the std is 0 and cannot normalise"
+        )
+    return RangeNormalization(mean=mean, std=std)
+
+
+class SphericalProjection:
+    """Projection of clouds onto the SOFT grid with fixed bandwidth, normalisation and label range.
+
+    ``projection(points, labels)`` -> :class:`SphericalSample`; ``projection.batch(clouds, labels)`` ->
+    :class:`SphericalBatch`; ``projection.back_project(sample, cell_predictions, knn=...)`` -> labels `[N]`.
+    """
+
+    def __init__(
+        self,
+        bandwidth: int,
+        normalization: RangeNormalization | None = None,
+        max_label_range: float | None = DEFAULT_MAX_LABEL_RANGE,
+    ) -> None:
+        self.bandwidth = _check_bandwidth(bandwidth)
+        self.normalization = RangeNormalization() if normalization is None else normalization
+        self.max_label_range = _check_max_label_range(max_label_range)
+
+    def __repr__(self) -> str:
+        return (
+            f"SphericalProjection(bandwidth={self.bandwidth}, normalization={self.normalization}, "
+            f"max_label_range={self.max_label_range})"
+        )
+
+    def __call__(
+        self, points: torch.Tensor | np.ndarray, labels: torch.Tensor | np.ndarray | None = None
+    ) -> SphericalSample:
+        return points_to_grid(
+            points,
+            self.bandwidth,
+            labels=labels,
+            normalization=self.normalization,
+            max_label_range=self.max_label_range,
+        )
+
+    def batch(
+        self,
+        clouds: Sequence[torch.Tensor | np.ndarray],
+        labels: Sequence[torch.Tensor | np.ndarray] | None = None,
+    ) -> SphericalBatch:
+        return points_to_grid_batch(
+            clouds,
+            self.bandwidth,
+            labels=labels,
+            normalization=self.normalization,
+            max_label_range=self.max_label_range,
+        )
+
+    def back_project(
+        self,
+        sample: SphericalSample,
+        cell_predictions: torch.Tensor,
+        *,
+        knn: KnnParameters | bool | None = None,
+        num_classes: int | None = None,
+    ) -> torch.Tensor:
+        """See :func:`back_project_labels`."""
+        return back_project_labels(sample, cell_predictions, knn=knn, num_classes=num_classes)
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain dict for checkpoints: bandwidth, normalization, max_label_range."""
+        return {
+            "bandwidth": self.bandwidth,
+            "normalization": self.normalization.to_dict(),
+            "max_label_range": self.max_label_range,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, object]) -> SphericalProjection:
+        """Inverse of :meth:`to_dict`."""
+        if not isinstance(data, dict) or set(data) != {"bandwidth", "normalization", "max_label_range"}:
+            raise ConfigError(
+                "spherical projection: expected a mapping with keys 'bandwidth', 'normalization', "
+                f"'max_label_range', got {data!r}"
+            )
+        return cls(
+            bandwidth=data["bandwidth"],  # type: ignore[arg-type]
+            normalization=RangeNormalization.from_dict(data["normalization"]),  # type: ignore[arg-type]
+            max_label_range=data["max_label_range"],  # type: ignore[arg-type]
+        )
