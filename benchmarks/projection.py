@@ -25,6 +25,9 @@ import torch
 from scipy.spatial import cKDTree
 
 from sphnet._io import atomic_open
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import cpu_model
 from sphnet.projection import (
     KnnParameters,
     back_project_labels,
@@ -89,16 +92,6 @@ def original_style_sampling(points: np.ndarray, b: int) -> np.ndarray:
             if dist * dist <= 0.001:
                 grid[j, k] = ranges[idx]
     return grid
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main() -> None:

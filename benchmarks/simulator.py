@@ -26,20 +26,13 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sphnet._io import atomic_open  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import cpu_model  # noqa: E402
 from sphnet.data.sensors import Mount, list_sensors, load_sensor  # noqa: E402
 from sphnet.data.simulate import cast_grid, generate_scene, make_rays, scan_scene  # noqa: E402
 
 TARGET_MS = 50.0
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _ms(fn) -> float:
@@ -95,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"Command: `python benchmarks/simulator.py --repeats {args.repeats}` (written by the script).",
         "",
-        f"- Machine: {_cpu_model()}, {os.cpu_count()} logical CPUs; process pinned to one core, "
+        f"- Machine: {cpu_model()}, {os.cpu_count()} logical CPUs; process pinned to one core, "
         "BLAS threads 1 (the simulator is pure numpy and single-threaded anyway).",
         f"- Python {platform.python_version()}, numpy {np.__version__}.",
         f"- Load average (1 min) before / after: {load_before[0]:.2f} / {load_after[0]:.2f} "
