@@ -283,3 +283,15 @@ def test_organised_pcd_with_mostly_nan_rows_is_read_and_counted(tmp_path: Path) 
     scan = read_scan(tmp_path / "organised.pcd")
     assert len(scan) == 10 and scan.metadata["dropped_nonfinite"] == 54
     np.testing.assert_array_equal(scan.labels, np.arange(10))
+
+
+def test_dropped_rows_are_recorded_as_kept_file_rows(tmp_path):
+    pts = np.array([[1, 0, 0, 0.1], [np.nan, 0, 0, 0.2], [0, 0, 0, 0.3], [0, 2, 0, 0.4]], dtype=np.float32)
+    path = tmp_path / "000000.bin"
+    pts.tofile(path)
+    scan = read_scan(path)
+    assert scan.metadata["kept_rows"].tolist() == [0, 3]
+    assert np.array_equal(scan.points, pts[[0, 3], :3])
+    clean = tmp_path / "000001.bin"
+    pts[[0, 3]].tofile(clean)
+    assert "kept_rows" not in read_scan(clean).metadata

@@ -83,7 +83,8 @@ class Scan:
         instances: `[N]` int64 instance ids, or None.
         metadata: ``path``, ``format``, ``label_path``, ``points_read`` (rows in the file),
             ``dropped_nonfinite``, ``dropped_zero_range``, ``duplicates`` (points whose coordinates
-            bitwise equal an earlier point's; kept), ``sensor`` (name or None) and reader-specific keys.
+            bitwise equal an earlier point's; kept), ``kept_rows`` (`[N]` file row of each point, only
+            when rows were dropped), ``sensor`` (name or None) and reader-specific keys.
     """
 
     points: np.ndarray
@@ -251,6 +252,7 @@ def _finish(path: Path, xyz: np.ndarray, features: dict[str, np.ndarray], labels
         features = {k: v[keep] for k, v in features.items()}
         labels = None if labels is None else labels[keep]
         instances = None if instances is None else instances[keep]
+        meta["kept_rows"] = np.flatnonzero(keep)  # file row of every kept point, to write outputs per row
     points = np.ascontiguousarray(xyz, dtype=np.float32)
     meta.update(points_read=n, dropped_nonfinite=n_nonfinite, dropped_zero_range=n_zero,
                 duplicates=_count_duplicates(points))
