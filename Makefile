@@ -16,8 +16,10 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# The main job (`sphnet demo`: simulate, segment with the bundled model, per-point mIoU) needs the bundled
+# weights, which are not trained yet; until they ship, `make demo` runs the transform demo.
 demo: install
-	$(VENV)/bin/sphnet demo
+	$(VENV)/bin/sphnet demo --transforms
 
 test: install
 	$(PY) -m pytest -q -m "not slow"

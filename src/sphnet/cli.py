@@ -16,26 +16,159 @@ Command = Callable[[argparse.Namespace], int]
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from sphnet.harmonics.demo import run_demo
+    if args.transforms:
+        from sphnet.harmonics.demo import run_demo
 
-    run_demo(bandwidths=args.bandwidths, print_fn=print)
+        run_demo(print_fn=print)
+        return 0
+    from sphnet.demo import run
+
+    run(out=args.out, model=args.model, scans=args.scans, seed=args.seed, device=args.device, print_fn=print)
     return 0
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the built-in demonstration")
-    p.add_argument("--bandwidths", type=int, nargs="+", default=[8, 16, 32, 50],
-                   help="bandwidths of the transform demo (default: 8 16 32 50)")
+    p = sub.add_parser(
+        "demo",
+        help="segment simulated scans of a seen sensor, an unseen one and a tilted "
+        "mount with the bundled model; print per-point mIoU",
+    )
+    p.add_argument(
+        "--out", default="demo-out", help="output folder for PLY, PNG and metrics (default: demo-out)"
+    )
+    p.add_argument("--model", default=None, help="checkpoint to use (default: the bundled model)")
+    p.add_argument("--scans", type=int, default=2, help="simulated scans per case (default: 2)")
+    p.add_argument("--seed", type=int, default=7, help="simulation seed (default: 7)")
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default: cpu)")
+    p.add_argument(
+        "--transforms",
+        action="store_true",
+        help="run the spherical-transform demo (round-trip errors and timings) instead",
+    )
     p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_segment(args: argparse.Namespace) -> int:
+    from sphnet.inference import InferenceTimings, Segmenter, find_scans, iter_segment_files
+
+    find_scans(args.inputs, exclude=args.out, format=args.format)  # bad inputs fail before the model loads
+    segmenter = Segmenter.from_checkpoint(args.model, device=args.device, knn=not args.no_knn)
+    results = list(
+        iter_segment_files(
+            segmenter,
+            args.inputs,
+            args.out,
+            format=args.format,
+            label_ids=args.label_ids,
+            progress=not args.quiet,
+        )
+    )
+    dropped = sum(r.points_read - r.points_segmented for r in results)
+    note = f"; {dropped} rows without valid coordinates got label 0" if dropped else ""
+    print(f"segmented {len(results)} scan(s) with {segmenter.describe()} into {args.out}{note}")
+    total = sum((r.timings for r in results), InferenceTimings())
+    print(
+        "mean seconds per scan: "
+        + ", ".join(f"{k.replace('_', '-')} {v / len(results):.3f}" for k, v in total.to_dict().items())
+    )
+    return 0
+
+
+def _add_segment(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("segment", help="label scan files: one .label, a coloured PLY and a PNG per scan")
+    p.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="SCAN_OR_DIR",
+        help="scan files or folders (searched recursively for .bin, .pcd.bin, .pcd, .ply, .las, "
+        ".laz, .npy, .npz)",
+    )
+    p.add_argument("--model", default=None, help="checkpoint (default: the bundled model)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default: cpu)")
+    p.add_argument(
+        "--format",
+        default=None,
+        help="point format of every input (kitti, nuscenes, pcd, ply, las, npy, npz); "
+        "default: from each file's extension",
+    )
+    p.add_argument(
+        "--label-ids",
+        choices=("sphnet5", "semantickitti"),
+        default="sphnet5",
+        help="ids in the .label files: the five classes 0..5 (default) or one SemanticKITTI id "
+        "per class (0, 10 car, 30 person, 40 road, 50 building, 70 vegetation)",
+    )
+    p.add_argument(
+        "--no-knn",
+        action="store_true",
+        help="no kNN refinement of the points that lost their grid cell to a closer point",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_segment)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sphnet.inference import Segmenter, evaluate
+
+    segmenter = Segmenter.from_checkpoint(args.model, device=args.device, knn=not args.no_knn)
+    result = evaluate(
+        segmenter,
+        args.data,
+        dataset=args.dataset,
+        split=args.split,
+        max_scans=args.max_scans,
+        progress=not args.quiet,
+    )
+    print(result.to_markdown())
+    md, js = result.write(Path(args.out))
+    print(f"wrote {md} and {js}")
+    return 0
+
+
+def _add_evaluate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("evaluate", help="score a checkpoint on labelled datasets: point and cell IoU tables")
+    p.add_argument("data", nargs="+", metavar="DATA", help="dataset roots (e.g. ROOT with ROOT/sequences/NN)")
+    p.add_argument("--model", default=None, help="checkpoint (default: the bundled model)")
+    p.add_argument(
+        "--dataset",
+        default="semantickitti",
+        help="dataset adapter of every root: semantickitti (default; also reads simulated data), "
+        "simulated, semanticposs, semanticusl, nuscenes, a2d2, pcurban, waymo",
+    )
+    p.add_argument(
+        "--split", default=None, help="the adapter's split (e.g. val); default: every sequence present"
+    )
+    p.add_argument("--max-scans", type=int, default=None, help="score at most this many scans per root")
+    p.add_argument(
+        "--out", default="eval-out", help="folder for metrics.md and metrics.json (default: eval-out)"
+    )
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default: cpu)")
+    p.add_argument("--no-knn", action="store_true", help="no kNN refinement after back-projection")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_evaluate)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from sphnet.data.simulate.writer import simulate_dataset
 
-    seqs = simulate_dataset(args.out, args.sensor, scene=args.scene, scans=args.scans, seed=args.seed,
-                            height=args.height, x=args.x, y=args.y, roll_deg=args.roll_deg,
-                            pitch_deg=args.pitch_deg, yaw_deg=args.yaw_deg, ego_speed=args.ego_speed,
-                            progress=not args.quiet)
+    seqs = simulate_dataset(
+        args.out,
+        args.sensor,
+        scene=args.scene,
+        scans=args.scans,
+        seed=args.seed,
+        height=args.height,
+        x=args.x,
+        y=args.y,
+        roll_deg=args.roll_deg,
+        pitch_deg=args.pitch_deg,
+        yaw_deg=args.yaw_deg,
+        ego_speed=args.ego_speed,
+        progress=not args.quiet,
+    )
     for seq in seqs:
         print(seq)
     return 0
@@ -43,9 +176,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate labelled LiDAR scans into a SemanticKITTI-layout dataset")
-    p.add_argument("--sensor", action="append", required=True,
-                   help="sensor profile name or .yaml path; repeat or comma-separate for several "
-                        "(one sequence each)")
+    p.add_argument(
+        "--sensor",
+        action="append",
+        required=True,
+        help="sensor profile name or .yaml path; repeat or comma-separate for several (one sequence each)",
+    )
     p.add_argument("--scene", default="urban", help="scene kind: urban or offroad (default: urban)")
     p.add_argument("--scans", type=int, default=10, help="scans per sequence (default: 10)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default: 0)")
@@ -56,14 +192,59 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--roll-deg", type=float, default=0.0, help="mount roll in degrees (default: 0)")
     p.add_argument("--pitch-deg", type=float, default=0.0, help="mount pitch in degrees (default: 0)")
     p.add_argument("--yaw-deg", type=float, default=0.0, help="mount yaw in degrees (default: 0)")
-    p.add_argument("--ego-speed", type=float, default=0.0,
-                   help="vehicle speed during a sweep, m/s (default: 0)")
+    p.add_argument(
+        "--ego-speed", type=float, default=0.0, help="vehicle speed during a sweep, m/s (default: 0)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from sphnet.training.config import load_config
+    from sphnet.training.trainer import train
+
+    overrides = list(args.set or [])
+    if args.out is not None:
+        overrides.append(f"out_dir={args.out}")
+    if args.device is not None:
+        overrides.append(f"device={args.device}")
+    if args.quiet:
+        overrides.append("progress=false")
+    config = load_config(args.config, overrides)
+    summary = train(config, resume=args.resume, print_fn=print)
+    best = "n/a" if summary.best_miou is None else f"{100 * summary.best_miou:.1f}%"
+    print(
+        f"done: {summary.epochs} epochs, {summary.steps} steps; best val point mIoU {best}; "
+        f"checkpoints in {summary.out_dir}"
+    )
+    return 0
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train a model from a YAML config (see configs/)")
+    p.add_argument("config", help="training config, e.g. configs/small-sim.yaml")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. --set optimizer.lr=0.01 --set data.train.0.root=/data "
+        "(repeatable)",
+    )
+    p.add_argument("--resume", action="store_true", help="continue the run in the run folder from last.pt")
+    p.add_argument("--out", default=None, help="run folder (overrides out_dir)")
+    p.add_argument("--device", default=None, help="auto, cpu, cuda or cuda:N (overrides device)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_train)
+
+
 # Each entry adds one sub-command; commands register here and nowhere else.
-_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_demo, _add_simulate]
+_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _add_demo,
+    _add_simulate,
+    _add_segment,
+    _add_evaluate,
+    _add_train,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

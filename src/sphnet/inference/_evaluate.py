@@ -1,0 +1,188 @@
+"""Evaluate a checkpoint on labelled datasets: per-point and per-cell metrics per dataset and sensor.
+
+Metrics are those of :mod:`sphnet.training.metrics` (confusion matrices pooled over every scan, ground truth
+0 skipped, a prediction of 0 on a labelled point counted as an error, mIoU over the classes present).
+Point metrics are computed on the points the reader kept (rows with non-finite coordinates or at the
+origin have no prediction and are not scored), after back-projection with the segmenter's kNN setting.
+Cell metrics are on the grid cells (or range-image pixels) that hold a labelled point, named as such.
+
+Output: one table per dataset root (a row per sensor and the root's pooled row), plus an ``all datasets``
+table with one row per root when several roots are given; ``metrics.md`` holds the tables and
+``metrics.json`` the full reports (:meth:`SegmentationMetrics.report`: per-class IoU, support, confusion
+matrices, mIoU, accuracy, per group), the model, and the mean time per scan and stage.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sphnet._io import atomic_open
+from sphnet.data.datasets import open_dataset
+from sphnet.errors import ConfigError, InputFileError
+from sphnet.inference._segmenter import InferenceTimings, Segmenter
+from sphnet.training.metrics import SegmentationMetrics
+
+__all__ = ["DatasetEvaluation", "Evaluation", "evaluate"]
+
+PathLike = str | os.PathLike[str]
+
+
+@dataclass
+class DatasetEvaluation:
+    """Metrics of one dataset root.
+
+    Attributes:
+        name: label of the root in tables (``<adapter>:<folder name>``).
+        root: the dataset root.
+        metrics: groups = the sensors of the root; ``overall`` = the whole root.
+        scans: scans scored; skipped: scans without labels.
+        timings: summed over the scored scans.
+    """
+
+    name: str
+    root: Path
+    metrics: SegmentationMetrics
+    scans: int = 0
+    skipped: int = 0
+    timings: InferenceTimings = field(default_factory=InferenceTimings)
+
+    def to_markdown(self) -> str:
+        """The root's table (sensor rows and the pooled row)."""
+        return self.metrics.to_markdown(title=f"{self.name} ({self.root})")
+
+
+@dataclass
+class Evaluation:
+    """Result of :func:`evaluate`: one :class:`DatasetEvaluation` per root and the pooled metrics
+    (groups = the roots' names)."""
+
+    model: str
+    datasets: list[DatasetEvaluation]
+    combined: SegmentationMetrics
+
+    def to_markdown(self) -> str:
+        """All tables: one per root, then the all-datasets table when there are several roots."""
+        parts = [f"# Evaluation of {self.model}", ""]
+        parts += [d.to_markdown() for d in self.datasets]
+        if len(self.datasets) > 1:
+            parts.append(self.combined.to_markdown(title="all datasets (one row per dataset root)"))
+        return "\n".join(parts)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dict: model, per-root reports and timings, the pooled report."""
+
+        def per_scan(t: InferenceTimings, n: int) -> dict[str, float | None]:
+            return {k: (v / n if n else None) for k, v in t.to_dict().items()}
+
+        return {
+            "model": self.model,
+            "datasets": {
+                d.name: {"root": str(d.root), "scans": d.scans, "skipped_unlabelled": d.skipped,
+                         "mean_seconds_per_scan": per_scan(d.timings, d.scans), **d.metrics.report()}
+                for d in self.datasets
+            },
+            "combined": self.combined.report(),
+        }
+
+    def write(self, out: PathLike) -> tuple[Path, Path]:
+        """Write ``out/metrics.md`` and ``out/metrics.json`` (atomically); returns both paths."""
+        folder = Path(out)
+        md, js = folder / "metrics.md", folder / "metrics.json"
+        with atomic_open(md, "w") as fh:
+            fh.write(self.to_markdown())
+        with atomic_open(js, "w") as fh:
+            json.dump(_json_safe(self.to_dict()), fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        return md, js
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _root_names(dataset: str, roots: Sequence[Path]) -> list[str]:
+    names = [f"{dataset}:{r.resolve().name or r}" for r in roots]
+    if len(set(names)) == len(names):
+        return names
+    return [f"{dataset}:{r}" for r in roots]
+
+
+def evaluate(segmenter: Segmenter, data: Sequence[PathLike], *, dataset: str = "semantickitti",
+             split: str | None = None, max_scans: int | None = None, progress: bool = False,
+             **dataset_options: Any) -> Evaluation:
+    """Segment every labelled scan of each dataset root and accumulate point and cell metrics.
+
+    Args:
+        segmenter: the model to evaluate.
+        data: dataset roots, each in the layout of the ``dataset`` adapter (SemanticKITTI layout for
+            ``semantickitti`` and ``simulated``: ``ROOT/sequences/NN/{velodyne,labels}``).
+        dataset: adapter name of :data:`sphnet.data.datasets.DATASETS` (aliases such as ``kitti`` work).
+        split: the adapter's split (``val``, ``train``, ...); None = its default (every sequence present
+            for the SemanticKITTI layout).
+        max_scans: score at most this many scans per root (the first ones), None for all.
+        progress: tqdm bar per root on stderr.
+        dataset_options: passed to the adapter (``sequences=[...]``, ``label_map=...``).
+
+    Raises:
+        InputFileError: a root that does not exist or has no labelled scan.
+        ConfigError: unknown dataset or split, a bad ``max_scans``.
+    """
+    if not data:
+        raise ConfigError("give at least one dataset root")
+    bad_max = isinstance(max_scans, bool) or not isinstance(max_scans, int) or max_scans < 1
+    if max_scans is not None and bad_max:
+        raise ConfigError(f"max_scans: expected a positive integer or None, got {max_scans!r}")
+    roots = [Path(d) for d in data]
+    for r in roots:
+        if not r.exists():
+            raise InputFileError(r, "no such dataset folder")
+    combined = SegmentationMetrics()
+    results: list[DatasetEvaluation] = []
+    for root, name in zip(roots, _root_names(dataset, roots), strict=True):
+        ds = open_dataset(dataset, root, split=split, **dataset_options)
+        result = DatasetEvaluation(name=name, root=root, metrics=SegmentationMetrics())
+        count = len(ds) if max_scans is None else min(len(ds), max_scans)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=count, desc=f"evaluate {name}", unit="scan", leave=False, disable=None)
+        try:
+            for index in range(count):
+                t0 = time.perf_counter()
+                sample = ds[index]
+                reading = time.perf_counter() - t0
+                if bar is not None:
+                    bar.update(1)
+                if sample.labels is None:
+                    result.skipped += 1
+                    continue
+                pred = segmenter.predict(sample.points, sample.labels, remission=sample.scan.intensity)
+                pred.timings.reading = reading
+                update = {"point_pred": pred.labels, "point_target": sample.labels,
+                          "cell_pred": pred.cell_labels, "cell_target": pred.cell_target}
+                result.metrics.update(f"sensor {sample.sensor}", **update)
+                combined.update(name, **update)
+                result.scans += 1
+                result.timings = result.timings + pred.timings
+        finally:
+            if bar is not None:
+                bar.close()
+        if result.scans == 0:
+            raise InputFileError(root, f"{dataset}: no labelled scan among the {count} listed "
+                                       f"(split {split or 'default'}); evaluation needs ground-truth labels")
+        results.append(result)
+    return Evaluation(model=segmenter.describe(), datasets=results, combined=combined)

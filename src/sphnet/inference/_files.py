@@ -1,0 +1,212 @@
+"""Segment scan files and write the results: ``.label``, coloured PLY and a PNG of the grid per scan.
+
+Output per scan ``<stem>`` (``000123.bin`` -> ``000123``; ``x.pcd.bin`` -> ``x``):
+    * ``<stem>.label``: SemanticKITTI label file, one little-endian uint32 per row of the input file, in
+      the order read (semantic id in the lower 16 bits, instance 0). Rows the reader dropped (non-finite
+      coordinates, points at the origin) get 0. Ids are sphnet's five classes (0..5) by default, or with
+      ``label_ids="semantickitti"`` one representative SemanticKITTI id per class (0 unlabeled, 10 car,
+      30 person, 40 road, 50 building, 70 vegetation), readable by SemanticKITTI tools.
+    * ``<stem>.ply``: the kept points with ``red green blue`` (class colour) and ``label`` (five-class id).
+    * ``<stem>.png``: input range, prediction on the grid (sphere or range image).
+A scan named on the command line goes to ``OUT/<stem>.*``; a scan found under a folder ``D`` goes to
+``OUT/<path relative to D without its suffix>.*``, so sequences of a dataset keep apart. Every file is
+written atomically.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from sphnet.data.formats import detect_format, find_label_file, write_kitti_label, write_ply
+from sphnet.errors import ConfigError, InputFileError, UnknownFormatError
+from sphnet.inference._segmenter import InferenceTimings, Segmenter
+from sphnet.viz import save_prediction_png
+
+__all__ = [
+    "SEMANTICKITTI_IDS", "SegmentedFile", "find_scans", "iter_segment_files", "scan_stem", "segment_files",
+]
+
+PathLike = str | os.PathLike[str]
+LabelIds = Literal["sphnet5", "semantickitti"]
+
+#: Representative SemanticKITTI raw id per five-class id (the semantickitti label map sends each back).
+SEMANTICKITTI_IDS = np.array([0, 10, 30, 40, 50, 70], dtype=np.int64)
+
+# files that have a scan extension but hold labels
+_LABEL_LIKE = ("_lidarseg.bin",)
+
+
+@dataclass
+class SegmentedFile:
+    """What :func:`segment_files` wrote for one scan.
+
+    Attributes:
+        source: the scan file.
+        label_path, ply_path, png_path: outputs (None when not written).
+        points_read: rows in the file (= entries of the ``.label`` file).
+        points_segmented: points the network saw (rows minus those the reader dropped).
+        class_counts: `[6]` number of file rows per class id (dropped rows count as 0).
+        timings: seconds per stage (reading, sampling, network, back-projection).
+    """
+
+    source: Path
+    label_path: Path | None
+    ply_path: Path | None
+    png_path: Path | None
+    points_read: int
+    points_segmented: int
+    class_counts: list[int]
+    timings: InferenceTimings
+
+
+def scan_stem(path: PathLike) -> str:
+    """File name without its point-format suffix (``.pcd.bin`` counts as one suffix)."""
+    name = Path(path).name
+    if name.lower().endswith(".pcd.bin"):
+        return name[: -len(".pcd.bin")]
+    return Path(name).stem
+
+
+def _is_scan_file(path: Path) -> bool:
+    if not path.is_file() or path.name.startswith(".") or path.name.lower().endswith(_LABEL_LIKE):
+        return False
+    try:
+        detect_format(path)
+    except UnknownFormatError:
+        return False
+    return True
+
+
+def find_scans(inputs: Sequence[PathLike], exclude: PathLike | None = None, format: str | None = None
+               ) -> list[tuple[Path, Path]]:
+    """List scan files and the output stem of each: ``[(scan, relative output path without suffix)]``.
+
+    Files are taken as given (without ``format``, their extension must be a known one); folders are
+    searched recursively, in sorted order, for files with a point-cloud extension
+    (``formats.detect_format``), skipping hidden files, nuScenes ``*_lidarseg.bin`` label files and
+    anything under ``exclude`` (the output folder).
+
+    Raises:
+        InputFileError: an input that does not exist, or a folder without scan files.
+        UnknownFormatError: a file given by name whose extension is not a point-cloud format.
+        ConfigError: two scans that would write the same output files.
+    """
+    if not inputs:
+        raise ConfigError("give at least one scan file or folder")
+    skip = Path(exclude).resolve() if exclude is not None else None
+    found: list[tuple[Path, Path]] = []
+    for entry in inputs:
+        p = Path(entry)
+        if p.is_dir():
+            files = []
+            for f in sorted(p.rglob("*")):
+                if skip is not None and f.resolve().is_relative_to(skip):
+                    continue
+                if _is_scan_file(f):
+                    files.append(f)
+            if not files:
+                raise InputFileError(p, "folder holds no scan files (.bin, .pcd.bin, .pcd, .ply, .las, .laz, "
+                                        ".npy, .npz)")
+            found += [(f, f.relative_to(p).parent / scan_stem(f)) for f in files]
+        elif p.is_file():
+            if format is None:
+                detect_format(p)
+            found.append((p, Path(scan_stem(p))))
+        else:
+            raise InputFileError(p, "no such file or folder")
+    seen: dict[Path, Path] = {}
+    for scan, rel in found:
+        if rel in seen and seen[rel].resolve() != scan.resolve():
+            raise ConfigError(f"{seen[rel]} and {scan} would both write {rel}.label; segment them into "
+                              "different --out folders, or pass their parent folder instead")
+        seen[rel] = scan
+    unique: dict[Path, tuple[Path, Path]] = {}
+    for scan, rel in found:
+        unique.setdefault(scan.resolve(), (scan, rel))
+    return list(unique.values())
+
+
+def _label_words(row_labels: np.ndarray, label_ids: LabelIds) -> np.ndarray:
+    if label_ids == "sphnet5":
+        return row_labels.astype(np.int64)
+    if label_ids == "semantickitti":
+        return SEMANTICKITTI_IDS[row_labels.astype(np.int64)]
+    raise ConfigError(f"label ids: expected 'sphnet5' or 'semantickitti', got {label_ids!r}")
+
+
+def iter_segment_files(segmenter: Segmenter, inputs: Sequence[PathLike], out: PathLike, *,
+                       format: str | None = None, label_ids: LabelIds = "sphnet5", ply: bool = True,
+                       png: bool = True, progress: bool = False) -> Iterator[SegmentedFile]:
+    """:func:`segment_files`, yielding each result as soon as its files are written."""
+    out_dir = Path(out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputFileError(out_dir, "--out exists and is not a folder")
+    _label_words(np.zeros(1, dtype=np.uint8), label_ids)  # validate before any work
+    scans = find_scans(inputs, exclude=out_dir, format=format)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(scans), desc="segment", unit="scan", leave=False, disable=None)
+    try:
+        for scan_path, rel in scans:
+            base = out_dir / rel
+            label_path = base.with_name(base.name + ".label")
+            beside = find_label_file(scan_path)
+            if beside is not None and beside.resolve() == label_path.resolve():
+                raise ConfigError(f"{label_path} is the label file of {scan_path}; choose another --out "
+                                  "folder so that it is not overwritten")
+            result = segmenter.segment_file(scan_path, format)
+            pred = result.prediction
+            write_kitti_label(label_path, _label_words(result.row_labels, label_ids))
+            ply_path = png_path = None
+            if ply:
+                ply_path = base.with_name(base.name + ".ply")
+                features = {}
+                if result.scan.intensity is not None and result.scan.intensity.ndim == 1:
+                    features["intensity"] = result.scan.intensity.astype(np.float32)
+                write_ply(ply_path, result.scan.points, labels=pred.labels.astype(np.int32),
+                          features=features)
+            if png:
+                png_path = base.with_name(base.name + ".png")
+                save_prediction_png(png_path, pred.cell_labels, occupancy=pred.occupancy,
+                                    cell_range=pred.cell_range, kind=segmenter.projection_kind,
+                                    title=f"{scan_path.name}: {segmenter.describe().split(' from ')[0]}")
+            counts = np.bincount(result.row_labels, minlength=6)[:6].tolist()
+            if bar is not None:
+                bar.update(1)
+            yield SegmentedFile(source=scan_path, label_path=label_path, ply_path=ply_path,
+                                png_path=png_path, points_read=int(result.row_labels.shape[0]),
+                                points_segmented=len(result.scan), class_counts=[int(c) for c in counts],
+                                timings=pred.timings)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def segment_files(segmenter: Segmenter, inputs: Sequence[PathLike], out: PathLike, *,
+                  format: str | None = None, label_ids: LabelIds = "sphnet5", ply: bool = True,
+                  png: bool = True, progress: bool = False) -> list[SegmentedFile]:
+    """Segment every scan of ``inputs`` (files, or folders searched recursively) into ``out``.
+
+    Args:
+        segmenter: the model (:meth:`Segmenter.from_checkpoint`).
+        inputs: scan files and folders.
+        out: output folder (created).
+        format: point format for every file (``formats.FORMATS``); from each extension when None.
+        label_ids: ``"sphnet5"`` (five-class ids) or ``"semantickitti"`` (representative raw ids).
+        ply, png: also write the coloured PLY / the PNG of the grid.
+        progress: tqdm bar on stderr.
+
+    Raises:
+        InputFileError / UnknownFormatError: a missing input, a folder without scans, an unreadable file.
+        ConfigError: output name clashes, or an output that would overwrite a scan's own label file.
+    """
+    return list(iter_segment_files(segmenter, inputs, out, format=format, label_ids=label_ids, ply=ply,
+                                   png=png, progress=progress))

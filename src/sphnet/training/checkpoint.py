@@ -1,0 +1,235 @@
+"""Checkpoints: one dict saved with ``torch.save`` and read back with ``torch.load(weights_only=True)``.
+
+Layout (version 1)::
+
+    {"format": "sphnet-checkpoint", "version": 1,
+     "model": {"name": registry name, "kwargs": {...}},   # create_model(name, **kwargs) rebuilds it
+     "state_dict": {...},                                  # without DDP "module." prefixes
+     "projection": {"kind": "sphere" | "range_image", ...the projection's to_dict()},
+     "taxonomy": {"name": "sphnet5", "class_names": [6 names incl. "ignore"]},
+     "config": {...resolved training config...},
+     "training": {"epoch", "step", "optimizer", "scheduler", "scaler", "rng", ...} | None,
+     "metrics": {...last validation metrics...} | None}
+
+Only tensors, dicts, lists, str, int, float, bool and None occur inside, so that loading never unpickles
+code. Files are written atomically (temporary file + rename).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from sphnet._io import atomic_open
+from sphnet.data.taxonomy import CLASS_NAMES
+from sphnet.errors import CheckpointError, ConfigError
+from sphnet.projection import RangeProjection, SphericalProjection
+
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "CHECKPOINT_VERSION",
+    "TAXONOMY",
+    "Projection",
+    "check_taxonomy",
+    "load_checkpoint",
+    "load_weights",
+    "model_from_checkpoint",
+    "plain",
+    "projection_from_dict",
+    "projection_to_dict",
+    "save_checkpoint",
+]
+
+CHECKPOINT_FORMAT = "sphnet-checkpoint"
+CHECKPOINT_VERSION = 1
+TAXONOMY: dict[str, Any] = {"name": "sphnet5", "class_names": list(CLASS_NAMES)}
+"""The five-class taxonomy (plus class 0, ignore) that every sphnet model predicts."""
+
+Projection = SphericalProjection | RangeProjection
+_KEYS = ("model", "state_dict", "projection", "taxonomy", "config", "training", "metrics")
+
+
+def projection_to_dict(projection: Projection) -> dict[str, Any]:
+    """``{"kind": "sphere" | "range_image", **projection.to_dict()}`` in plain types."""
+    if isinstance(projection, SphericalProjection):
+        return {"kind": "sphere", **plain(projection.to_dict())}
+    if isinstance(projection, RangeProjection):
+        return {"kind": "range_image", **plain(projection.to_dict())}
+    raise ConfigError(
+        f"projection: expected a SphericalProjection or RangeProjection, got {type(projection).__name__}"
+    )
+
+
+def projection_from_dict(data: Mapping[str, Any]) -> Projection:
+    """Inverse of :func:`projection_to_dict`, dispatching on ``data["kind"]``."""
+    if not isinstance(data, Mapping) or "kind" not in data:
+        raise ConfigError(
+            f"projection: expected a mapping with a 'kind' key (sphere or range_image), got {data!r}"
+        )
+    rest = {k: v for k, v in data.items() if k != "kind"}
+    if data["kind"] == "sphere":
+        return SphericalProjection.from_dict(rest)
+    if data["kind"] == "range_image":
+        return RangeProjection.from_dict(rest)
+    raise ConfigError(f"projection kind: expected 'sphere' or 'range_image', got {data['kind']!r}")
+
+
+def plain(value: Any) -> Any:
+    """``value`` with tuples as lists and numpy scalars/arrays as Python numbers/tensors (safe to load).
+
+    Raises ConfigError for anything ``torch.load(weights_only=True)`` could not read back.
+    """
+    if isinstance(value, np.generic):  # before the Python types: numpy.float64 subclasses float
+        return value.item()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    if isinstance(value, torch.Tensor):
+        return value
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if isinstance(value, Mapping):
+        return {(k if isinstance(k, str | int) else str(k)): plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [plain(v) for v in value]
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise ConfigError(f"checkpoint: cannot store a value of type {type(value).__name__} ({value!r})")
+
+
+def save_checkpoint(path: str | os.PathLike[str], **parts: Any) -> None:
+    """Write a checkpoint atomically.
+
+    Args:
+        parts: ``model`` ({"name", "kwargs"}), ``state_dict`` (a model's; "module." prefixes are removed),
+            ``projection`` (a projection or its :func:`projection_to_dict`), and optionally ``taxonomy``
+            (default :data:`TAXONOMY`), ``config``, ``training``, ``metrics``.
+    """
+    unknown = sorted(set(parts) - set(_KEYS))
+    if unknown:
+        raise ConfigError(f"save_checkpoint: unknown parts {unknown} (known: {', '.join(_KEYS)})")
+    for required in ("model", "state_dict", "projection"):
+        if required not in parts:
+            raise ConfigError(f"save_checkpoint: the part '{required}' is required")
+    model = parts["model"]
+    if not isinstance(model, Mapping) or not isinstance(model.get("name"), str):
+        raise ConfigError(f"save_checkpoint: model must be {{'name': str, 'kwargs': dict}}, got {model!r}")
+    projection = parts["projection"]
+    if not isinstance(projection, Mapping):
+        projection = projection_to_dict(projection)
+    state = {_strip_module(k): v for k, v in parts["state_dict"].items()}
+    ckpt = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "model": {"name": model["name"], "kwargs": plain(dict(model.get("kwargs") or {}))},
+        "state_dict": state,
+        "projection": plain(dict(projection)),
+        "taxonomy": plain(parts.get("taxonomy") or TAXONOMY),
+        "config": plain(parts.get("config")),
+        "training": plain(parts.get("training")),
+        "metrics": plain(parts.get("metrics")),
+    }
+    buffer = io.BytesIO()
+    torch.save(ckpt, buffer)
+    with atomic_open(path, "wb") as fh:
+        fh.write(buffer.getbuffer())
+
+
+def _strip_module(key: str) -> str:
+    return key[len("module.") :] if key.startswith("module.") else key
+
+
+def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a checkpoint with ``weights_only=True``; CheckpointError (naming the file) if it is not one."""
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"{p}: checkpoint file not found")
+    try:
+        ckpt = torch.load(p, map_location=map_location, weights_only=True)
+    except Exception as err:  # torch raises several types (UnpicklingError, RuntimeError, EOFError, ...)
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(f"{p}: not a readable sphnet checkpoint ({first[:200]})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{p}: not a sphnet checkpoint (no format '{CHECKPOINT_FORMAT}')")
+    if ckpt.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{p}: checkpoint version {ckpt.get('version')!r} is not supported "
+            f"(expected {CHECKPOINT_VERSION})"
+        )
+    missing = [k for k in _KEYS if k not in ckpt]
+    if missing:
+        raise CheckpointError(f"{p}: checkpoint lacks the entries {missing}")
+    ckpt["path"] = str(p)
+    return ckpt
+
+
+def _where(ckpt: Mapping[str, Any]) -> str:
+    return str(ckpt.get("path", "checkpoint"))
+
+
+def check_taxonomy(ckpt: Mapping[str, Any], class_names: Sequence[str] | None = None) -> None:
+    """CheckpointError unless the checkpoint's class names equal ``class_names`` (default: sphnet's)."""
+    expected = list(CLASS_NAMES if class_names is None else class_names)
+    taxonomy = ckpt.get("taxonomy") or {}
+    got = list(taxonomy.get("class_names", [])) if isinstance(taxonomy, Mapping) else []
+    if got != expected:
+        raise CheckpointError(
+            f"{_where(ckpt)}: the model was trained for the taxonomy '{taxonomy.get('name', '?')}' "
+            "with classes "
+            f"{got}, expected {expected}"
+        )
+
+
+def model_from_checkpoint(
+    ckpt: Mapping[str, Any],
+    class_names: Sequence[str] | None = None,
+    model_name: str | None = None,
+) -> tuple[torch.nn.Module, Projection]:
+    """Rebuild (model in eval mode, projection) from a loaded checkpoint.
+
+    Raises CheckpointError when the taxonomy differs from ``class_names`` (default: sphnet's), when
+    ``model_name`` is given and differs, or when the weights do not fit the model they name.
+    """
+    from sphnet.models import create_model
+
+    check_taxonomy(ckpt, class_names)
+    spec = ckpt["model"]
+    if model_name is not None and spec.get("name") != model_name:
+        raise CheckpointError(f"{_where(ckpt)}: holds a '{spec.get('name')}' model, expected '{model_name}'")
+    try:
+        model = create_model(spec["name"], **dict(spec.get("kwargs") or {}))
+        projection = projection_from_dict(ckpt["projection"])
+    except ConfigError as err:
+        raise CheckpointError(f"{_where(ckpt)}: cannot rebuild the model ({err})") from None
+    load_weights(model, ckpt["state_dict"], where=_where(ckpt))
+    model.eval()
+    return model, projection
+
+
+def load_weights(
+    model: torch.nn.Module, state_dict: Mapping[str, torch.Tensor], where: str = "checkpoint"
+) -> None:
+    """``model.load_state_dict(state_dict, strict=True)`` with a CheckpointError naming what does not fit."""
+    own = model.state_dict()
+    missing = [k for k in own if k not in state_dict]
+    unexpected = [k for k in state_dict if k not in own]
+    shapes = [k for k in own if k in state_dict and tuple(own[k].shape) != tuple(state_dict[k].shape)]
+    if missing or unexpected or shapes:
+        parts = []
+        if missing:
+            parts.append(f"{len(missing)} missing (e.g. {missing[0]})")
+        if unexpected:
+            parts.append(f"{len(unexpected)} unexpected (e.g. {unexpected[0]})")
+        if shapes:
+            k = shapes[0]
+            parts.append(
+                f"{len(shapes)} of another shape (e.g. {k}: {list(state_dict[k].shape)} vs "
+                f"{list(own[k].shape)})"
+            )
+        raise CheckpointError(f"{where}: the weights do not fit the model: " + "; ".join(parts))
+    model.load_state_dict(dict(state_dict), strict=True)

@@ -1,0 +1,461 @@
+"""Training configuration: a tree of dataclasses, read from YAML, overridden by ``key.sub=value`` strings.
+
+``load_config(path, overrides)`` reads a YAML mapping, applies every ``--set key.sub=value`` override
+(list entries by index: ``data.train.0.root=/data/kitti``), and checks every key and value against the
+dataclass fields below. An unknown key raises :class:`sphnet.errors.ConfigError` naming the key and the
+closest valid one; a value of the wrong type names the key, the expected type and the value given.
+``config_to_dict`` gives plain types (saved as ``config.yaml`` in the run folder and in checkpoints).
+
+Units: ranges in metres, angles in degrees, learning rates per optimiser step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import os
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from sphnet.errors import ConfigError, InputFileError
+
+__all__ = [
+    "AugmentationConfig",
+    "DataConfig",
+    "DatasetConfig",
+    "LossConfig",
+    "ModelConfig",
+    "OptimizerConfig",
+    "ProjectionConfig",
+    "TrainConfig",
+    "ValidationConfig",
+    "apply_overrides",
+    "config_from_dict",
+    "config_to_dict",
+    "dataset_label",
+    "load_config",
+    "save_config",
+]
+
+
+@dataclass
+class ModelConfig:
+    """Which registered model to build: ``create_model(name, **kwargs)``."""
+
+    name: str = "small"  # a name of sphnet.models.list_models()
+    kwargs: dict[str, Any] = field(
+        default_factory=dict
+    )  # preset overrides (num_classes is set from the taxonomy)
+
+
+@dataclass
+class ProjectionConfig:
+    """How clouds become network inputs (sphere for SphNet, range image for the baselines)."""
+
+    kind: Literal["auto", "sphere", "range_image"] = "auto"  # auto: sphere for SphNet, range_image otherwise
+    # sphere
+    bandwidth: int | None = None  # None: the model's input bandwidth
+    range_mean: float | None = None  # metres; None: measured on the training scans at start-up
+    range_std: float | None = None  # metres; None: measured on the training scans at start-up
+    max_label_range: float | None = 50.0  # cells whose closest point is farther get label 0 (ignore)
+    # range image
+    height: int = 64  # rows
+    width: int = 2048  # columns
+    fov_up_deg: float = 3.0  # upper edge of the vertical field of view, degrees
+    fov_down_deg: float = -25.0  # lower edge, degrees
+    channels: list[str] = field(default_factory=lambda: ["range"])  # subset of range, x, y, z, remission
+
+
+@dataclass
+class DatasetConfig:
+    """One dataset root opened with ``sphnet.data.datasets.open_dataset(name, root, split, ...)``."""
+
+    name: str = "simulated"  # adapter name (semantickitti, nuscenes, simulated, ...)
+    root: str = ""  # dataset root folder
+    split: str | None = None  # adapter split (train, val, all, ...); None: the adapter's default
+    sequences: list[str] | None = None  # SemanticKITTI-layout sequences instead of a split ("all" or ids)
+    label_map: str | None = None  # label map name or YAML path; None: the dataset's default
+    label: str | None = None  # name in logs and metrics; None: NAME or NAME/SPLIT
+
+
+@dataclass
+class DataConfig:
+    """Training and validation data."""
+
+    train: list[DatasetConfig] = field(default_factory=list)  # all are mixed under the five-class taxonomy
+    val: list[DatasetConfig] = field(default_factory=list)  # validated one by one each epoch
+    scans_per_epoch: int | None = 4000  # random scans per training dataset per epoch (paper: 4000); None: all
+    val_scans: int | None = None  # scans per validation dataset (the first ones); None: all
+    workers: int = 0  # DataLoader worker processes (0: load in the main process)
+    cache_dir: str | None = None  # on-disk cache of projected training inputs (only without rotation)
+
+
+@dataclass
+class OptimizerConfig:
+    """The optimiser and its schedule (defaults: the paper's recipe)."""
+
+    name: Literal["sgd", "adamw"] = "sgd"
+    lr: float = 5e-3  # learning rate at epoch 0
+    momentum: float = 0.9  # SGD momentum
+    nesterov: bool = True  # SGD Nesterov momentum
+    weight_decay: float = 1e-4  # L2 (SGD) or decoupled (AdamW) weight decay
+    betas: list[float] = field(default_factory=lambda: [0.9, 0.999])  # AdamW
+    schedule: Literal["cosine", "constant"] = "cosine"  # cosine: lr_e = lr (1 + cos(pi e / epochs)) / 2
+    min_lr: float = 0.0  # floor of the cosine schedule
+
+
+@dataclass
+class AugmentationConfig:
+    """Random transforms of each training cloud before projection."""
+
+    rotation: Literal["none", "z", "so3"] = "none"  # none (paper), yaw only, or uniform on SO(3)
+
+
+@dataclass
+class LossConfig:
+    """Class-weighted cross-entropy plus Lovasz-softmax on the grid cells."""
+
+    class_weights: Literal["inverse", "inverse_sqrt", "log", "none"] = "inverse"  # from labelled-cell counts
+    lovasz_weight: float = 1.0  # total = CE + lovasz_weight * Lovasz
+
+
+@dataclass
+class ValidationConfig:
+    """Validation after every epoch."""
+
+    knn: bool = False  # kNN refinement when back-projecting to the points
+    every: int = 1  # validate every this many epochs (and after the last)
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run needs; the resolved copy is saved with the run."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    projection: ProjectionConfig = field(default_factory=ProjectionConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
+    augmentation: AugmentationConfig = field(default_factory=AugmentationConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    validation: ValidationConfig = field(default_factory=ValidationConfig)
+    epochs: int = 50  # the paper: 50
+    batch_size: int = 6  # scans per optimiser step and process, before accumulation (paper: 5-6)
+    grad_accumulation: int = 1  # micro-batches per optimiser step
+    amp: bool = True  # mixed precision on CUDA for range-image models (SphNet: float32; CPU: off)
+    seed: int = 0  # seeds model init, epoch subsets, augmentation and dropout
+    out_dir: str = "runs/sphnet"  # run folder: config.yaml, last.pt, best.pt, log.csv
+    device: str = "auto"  # auto (cuda if available), cpu, cuda, cuda:N
+    threads: int | None = None  # torch CPU threads of this process (None: torch's default)
+    tensorboard: bool = False  # also log to OUT_DIR/tensorboard (needs the tensorboard package)
+    log_every: int = 10  # optimiser steps between log rows
+    progress: bool = True  # tqdm progress bars (rank 0 only)
+
+    def validate(self) -> None:
+        """Range checks that typing cannot express; raises ConfigError."""
+        positive = {
+            "epochs": self.epochs,
+            "batch_size": self.batch_size,
+            "grad_accumulation": self.grad_accumulation,
+            "log_every": self.log_every,
+            "validation.every": self.validation.every,
+        }
+        for key, value in positive.items():
+            if value < 1:
+                raise ConfigError(f"config key '{key}': expected an integer >= 1, got {value}")
+        for key, value in (
+            ("data.scans_per_epoch", self.data.scans_per_epoch),
+            ("data.val_scans", self.data.val_scans),
+        ):
+            if value is not None and value < 1:
+                raise ConfigError(f"config key '{key}': expected an integer >= 1 or null, got {value}")
+        if self.threads is not None and self.threads < 1:
+            raise ConfigError(f"config key 'threads': expected an integer >= 1 or null, got {self.threads}")
+        if self.data.workers < 0:
+            raise ConfigError(f"config key 'data.workers': expected an integer >= 0, got {self.data.workers}")
+        if self.optimizer.lr <= 0:
+            raise ConfigError(
+                f"config key 'optimizer.lr': expected a positive number, got {self.optimizer.lr}"
+            )
+        if self.loss.lovasz_weight < 0:
+            raise ConfigError(
+                f"config key 'loss.lovasz_weight': expected a number >= 0, got {self.loss.lovasz_weight}"
+            )
+        if len(self.optimizer.betas) != 2:
+            raise ConfigError(
+                f"config key 'optimizer.betas': expected two numbers, got {self.optimizer.betas}"
+            )
+        if self.seed < 0:
+            raise ConfigError(f"config key 'seed': expected an integer >= 0, got {self.seed}")
+        if not self.data.train:
+            raise ConfigError("config key 'data.train': expected at least one dataset (name, root)")
+        labels = [dataset_label(ds) for ds in self.data.val]
+        for label in labels:
+            if labels.count(label) > 1:
+                raise ConfigError(
+                    f"config key 'data.val': two validation datasets are both named '{label}'; give them "
+                    "distinct 'label' values"
+                )
+        for group in ("train", "val"):
+            for i, ds in enumerate(getattr(self.data, group)):
+                if not ds.root:
+                    raise ConfigError(f"config key 'data.{group}.{i}.root': expected the dataset root folder")
+
+
+def dataset_label(ds: DatasetConfig) -> str:
+    """Name of a dataset in logs and metrics: ``label``, else NAME, NAME/SPLIT or NAME/SEQ+SEQ."""
+    if ds.label:
+        return ds.label
+    if ds.sequences:
+        return f"{ds.name}/{'+'.join(ds.sequences)}"
+    return ds.name if ds.split is None else f"{ds.name}/{ds.split}"
+
+
+# --- (de)serialisation ------------------------------------------------------------------------------
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        return " | ".join("null" if a is type(None) else _type_name(a) for a in typing.get_args(tp))
+    if origin is list:
+        return f"list of {_type_name(typing.get_args(tp)[0])}"
+    if origin is dict:
+        return "mapping"
+    if dataclasses.is_dataclass(tp):
+        return "mapping"
+    return getattr(tp, "__name__", str(tp))
+
+
+_TRUE = {"true", "yes", "on", "1"}
+_FALSE = {"false", "no", "off", "0"}
+
+
+def _coerce(value: Any, tp: Any, key: str, from_string: bool) -> Any:
+    """``value`` as type ``tp`` (a string from ``--set`` is parsed by the type); ConfigError otherwise."""
+
+    def bad() -> ConfigError:
+        return ConfigError(f"config key '{key}': expected {_type_name(tp)}, got {value!r}")
+
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return yaml.safe_load(value) if from_string else value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None or (from_string and str(value).strip().lower() in {"null", "none", "~"}):
+            if type(None) in args:
+                return None
+            raise bad()
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, key, from_string)
+            except ConfigError:
+                continue
+        raise bad()
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        text = value.strip() if isinstance(value, str) else value
+        if text in choices:
+            return text
+        close = difflib.get_close_matches(str(text), [str(c) for c in choices], n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(
+            f"config key '{key}': expected one of {', '.join(map(repr, choices))}, got {value!r}{hint}"
+        )
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if from_string and str(value).strip().lower() in _TRUE | _FALSE:
+            return str(value).strip().lower() in _TRUE
+        raise bad()
+    if tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if from_string:
+            try:
+                return int(str(value).strip())
+            except ValueError:
+                raise bad() from None
+        raise bad()
+    if tp is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        if isinstance(value, str):  # YAML 1.1 reads 1e-3 (no dot) as a string
+            try:
+                return float(value.strip())
+            except ValueError:
+                raise bad() from None
+        raise bad()
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return str(value)
+        raise bad()
+    if origin is list:
+        (item,) = typing.get_args(tp)
+        if from_string:
+            value = yaml.safe_load(value)
+            if isinstance(value, str | int | float) and item is str:
+                value = [str(v).strip() for v in str(value).split(",") if str(v).strip()]
+        if not isinstance(value, list | tuple):
+            raise bad()
+        return [_coerce(v, item, f"{key}.{i}", False) for i, v in enumerate(value)]
+    if origin is dict:
+        if from_string:
+            value = yaml.safe_load(value)
+        if not isinstance(value, dict):
+            raise bad()
+        return {str(k): v for k, v in value.items()}
+    if dataclasses.is_dataclass(tp):
+        if from_string:
+            value = yaml.safe_load(value)
+        if not isinstance(value, dict):
+            raise bad()
+        return _build(tp, value, key)
+    raise bad()  # pragma: no cover - every field type is handled above
+
+
+def _unknown_key(key: str, name: str, known: list[str]) -> ConfigError:
+    full = f"{key}.{name}" if key else name
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
+    prefix = f"{key}." if key else ""
+    hint = f"; did you mean '{prefix}{close[0]}'?" if close else ""
+    return ConfigError(f"unknown config key '{full}'{hint} (valid here: {', '.join(known)})")
+
+
+def _build(cls: type, values: dict[str, Any], key: str = "") -> Any:
+    hints = _hints(cls)
+    known = [f.name for f in dataclasses.fields(cls)]
+    kwargs = {}
+    for name, value in values.items():
+        if name not in hints:
+            raise _unknown_key(key, str(name), known)
+        kwargs[name] = _coerce(value, hints[name], f"{key}.{name}" if key else name, False)
+    return cls(**kwargs)
+
+
+def config_from_dict(values: dict[str, Any]) -> TrainConfig:
+    """A :class:`TrainConfig` from a nested mapping; missing keys take the defaults."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"config: expected a mapping at the top level, got {type(values).__name__}")
+    return _build(TrainConfig, values)
+
+
+def config_to_dict(config: Any) -> dict[str, Any]:
+    """Plain nested dict (str, int, float, bool, None, lists, dicts) of a config dataclass."""
+    return dataclasses.asdict(config)
+
+
+def _set_path(config: Any, path: list[str], raw: str, key: str) -> None:
+    """Assign the string ``raw`` at ``path`` inside ``config`` (dataclasses, lists by index, free dicts)."""
+    target: Any = config
+    prefix: list[str] = []
+    tp: Any = type(config)
+    for depth, part in enumerate(path):
+        last = depth == len(path) - 1
+        here = ".".join(prefix)
+        if dataclasses.is_dataclass(target) and not isinstance(target, type):
+            hints = _hints(type(target))
+            if part not in hints:
+                raise _unknown_key(here, part, [f.name for f in dataclasses.fields(target)])
+            tp = hints[part]
+            if last:
+                setattr(target, part, _coerce(raw, tp, key, True))
+                return
+            child = getattr(target, part)
+            if child is None and typing.get_origin(tp) in (typing.Union, types.UnionType):
+                inner = next(a for a in typing.get_args(tp) if a is not type(None))
+                child = [] if typing.get_origin(inner) is list else None
+                setattr(target, part, child)
+                tp = inner
+            target = child
+        elif isinstance(target, list):
+            (item_tp,) = typing.get_args(tp) or (Any,)
+            try:
+                index = int(part)
+            except ValueError:
+                raise ConfigError(
+                    f"config key '{key}': '{part}' after '{here}' must be a list index"
+                ) from None
+            if index == len(target) and dataclasses.is_dataclass(item_tp):
+                target.append(item_tp())  # data.train.N.root=... appends dataset N
+            if not 0 <= index < len(target):
+                raise ConfigError(
+                    f"config key '{key}': index {index} out of range for '{here}' ({len(target)} entries)"
+                )
+            if last:
+                target[index] = _coerce(raw, item_tp, key, True)
+                return
+            tp = item_tp
+            target = target[index]
+        elif isinstance(target, dict):
+            if last:
+                target[part] = yaml.safe_load(raw)
+                return
+            target = target.setdefault(part, {})
+            tp = Any
+        else:
+            raise ConfigError(f"config key '{key}': '{here}' holds a value, not a mapping")
+        prefix.append(part)
+
+
+def apply_overrides(config: TrainConfig, overrides: list[str] | tuple[str, ...]) -> TrainConfig:
+    """Apply ``key.sub=value`` strings in order (values typed by the field); returns ``config``."""
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected KEY=VALUE, e.g. optimizer.lr=0.01")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise ConfigError(f"override {item!r}: the key is empty")
+        _set_path(config, key.split("."), raw, key)
+    return config
+
+
+def load_config(
+    path: str | os.PathLike[str] | None, overrides: list[str] | tuple[str, ...] = ()
+) -> TrainConfig:
+    """Read a YAML config (None: defaults only), apply ``overrides`` and check the result."""
+    values: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise InputFileError(p, "config file not found") from None
+        except OSError as err:
+            raise InputFileError(p, f"cannot read the config file ({err.strerror})") from None
+        try:
+            loaded = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise InputFileError(p, f"not valid YAML ({str(err).splitlines()[0]})") from None
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise InputFileError(p, f"expected a YAML mapping at the top level, got {type(loaded).__name__}")
+        values = loaded
+    config = config_from_dict(values)
+    apply_overrides(config, list(overrides))
+    config.validate()
+    return config
+
+
+def save_config(config: TrainConfig, path: str | os.PathLike[str]) -> None:
+    """Write the resolved config as YAML (atomically)."""
+    from sphnet._io import atomic_open
+
+    with atomic_open(path, "w") as fh:
+        yaml.safe_dump(config_to_dict(config), fh, sort_keys=False)

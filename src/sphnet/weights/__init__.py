@@ -1,0 +1,44 @@
+"""Model files shipped inside the package: ``sphnet/weights/<name>.pt`` (sphnet checkpoints).
+
+The bundled model is the checkpoint :data:`DEFAULT_WEIGHTS`; ``sphnet segment``, ``sphnet demo`` and
+:meth:`sphnet.inference.Segmenter.from_checkpoint` use it when no ``--model`` / path is given. The files are
+found with :mod:`importlib.resources`, so they work from an installed wheel as from a source checkout.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from sphnet.errors import CheckpointError
+
+__all__ = ["DEFAULT_WEIGHTS", "available_weights", "bundled_weights_path"]
+
+#: Name (file stem) of the bundled model: a small SphNet trained on simulated scans of several sensors.
+DEFAULT_WEIGHTS = "sphnet_small_sim"
+
+
+def _folder() -> Path:
+    return Path(str(resources.files(__name__)))
+
+
+def available_weights() -> list[str]:
+    """Names of the model files present in the package folder, sorted (may be empty)."""
+    return sorted(p.stem for p in _folder().glob("*.pt"))
+
+
+def bundled_weights_path(name: str = DEFAULT_WEIGHTS) -> Path:
+    """Path of the bundled model file ``sphnet/weights/<name>.pt``.
+
+    Raises:
+        CheckpointError: the file is not in the package (for example a checkout made before the model was
+            trained); the message lists the files that are there and says how to pass one explicitly.
+    """
+    path = _folder() / f"{name}.pt"
+    if not path.is_file():
+        have = ", ".join(available_weights()) or "none"
+        raise CheckpointError(
+            f"{path}: the bundled model '{name}' is not installed (model files in the package: {have}); "
+            "pass a checkpoint explicitly with --model CKPT (Python: Segmenter.from_checkpoint(path))"
+        )
+    return path

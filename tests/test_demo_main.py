@@ -1,0 +1,71 @@
+"""The main demo (``sphnet demo``) on a tiny checkpoint: three cases, printed mIoU lines, PLY/PNG/metrics."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from sphnet.cli import main
+from sphnet.data.formats import read_scan
+from sphnet.demo import choose_sensors
+from sphnet.models import create_model
+from sphnet.projection import SphericalProjection
+from sphnet.training.checkpoint import save_checkpoint
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread() -> object:
+    """The tiny network is latency-bound: one thread avoids oversubscribing the shared 2-core machine."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_demo_prints_point_miou_per_case_and_writes_ply_png_and_metrics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    torch.manual_seed(0)
+    ckpt = tmp_path / "tiny.pt"
+    save_checkpoint(ckpt, model={"name": "tiny", "kwargs": {}}, state_dict=create_model("tiny").state_dict(),
+                    projection=SphericalProjection(8),
+                    config={"data": [{"dataset": "simulated", "sensors": ["hdl64e", "os1_64"]}]})
+    out = tmp_path / "demo-out"
+    assert main(["demo", "--model", str(ckpt), "--scans", "1", "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    cases = ("seen", "unseen", "tilted")
+    rows = {line.split()[0]: line for line in lines if line.split() and line.split()[0] in cases}
+    assert set(rows) == set(cases)
+    assert all("point mIoU" in row and "accuracy" in row and "%" in row for row in rows.values())
+    # the checkpoint saw hdl64e and os1_64, so the unseen sensor is the next candidate
+    assert "hdl64e" in rows["seen"] and "pandora40" in rows["unseen"] and "hdl64e" in rows["tilted"]
+    for case in cases:
+        ply = read_scan(out / case / "000000.ply")
+        assert len(ply) > 1000 and set(np.unique(ply.labels)) <= {1, 2, 3, 4, 5}
+        assert "truth" in ply.features
+        assert (out / case / "000000.png").read_bytes()[:4] == b"\x89PNG"
+    report = json.loads((out / "metrics.json").read_text())
+    assert set(report["groups"]) == {"seen", "unseen", "tilted"}
+    assert report["cases"]["tilted"]["pitch_deg"] == 12.0
+    assert "point mIoU" in (out / "metrics.md").read_text()
+
+
+def test_demo_sensor_choice_follows_the_checkpoint_and_defaults_to_hdl64e() -> None:
+    assert choose_sensors(()) == ("hdl64e", "os1_64", False)
+    assert choose_sensors(("vlp16", "hdl64e")) == ("hdl64e", "os1_64", True)
+    assert choose_sensors(("hdl32e", "os1_64")) == ("hdl32e", "pandora40", True)
+
+
+def test_demo_transforms_flag_runs_the_transform_demo(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sphnet.harmonics.demo as harmonics_demo
+
+    calls: list[bool] = []
+    monkeypatch.setattr(harmonics_demo, "run_demo", lambda print_fn=print, **kw: calls.append(True))
+    assert main(["demo", "--transforms"]) == 0
+    assert calls == [True]

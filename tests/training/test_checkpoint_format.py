@@ -1,0 +1,132 @@
+"""Checkpoint format: weights-only round trip, projections by kind, and the errors for foreign files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from sphnet.errors import CheckpointError, ConfigError
+from sphnet.models import create_model
+from sphnet.projection import RangeNormalization, RangeProjection, SphericalProjection
+from sphnet.training.checkpoint import (
+    TAXONOMY,
+    load_checkpoint,
+    model_from_checkpoint,
+    projection_from_dict,
+    projection_to_dict,
+    save_checkpoint,
+)
+
+
+class _Custom:
+    """A class; a checkpoint holding an instance must not be unpickled."""
+
+
+def _save_tiny(path: Path, **extra) -> torch.nn.Module:
+    torch.manual_seed(0)
+    model = create_model("tiny")
+    parts = {
+        "model": {"name": "tiny", "kwargs": {"num_classes": 6}},
+        "state_dict": model.state_dict(),
+        "projection": SphericalProjection(8, RangeNormalization(10.0, 5.0)),
+        "config": {"epochs": 2, "betas": (0.9, 0.99)},
+        "training": {"epoch": 1, "step": np.int64(3), "rng": {"torch": torch.get_rng_state()}},
+        "metrics": {"miou": np.float64(0.5)},
+    }
+    parts.update(extra)
+    save_checkpoint(path, **parts)
+    return model
+
+
+def test_round_trip_with_weights_only(tmp_path: Path) -> None:
+    model = _save_tiny(tmp_path / "c.pt")
+    raw = torch.load(tmp_path / "c.pt", weights_only=True)  # plain types only inside
+    assert raw["format"] == "sphnet-checkpoint" and raw["version"] == 1
+    assert raw["taxonomy"] == TAXONOMY and raw["config"]["betas"] == [0.9, 0.99]
+    assert raw["training"]["step"] == 3 and type(raw["training"]["step"]) is int
+    ckpt = load_checkpoint(tmp_path / "c.pt")
+    rebuilt, projection = model_from_checkpoint(ckpt)
+    assert isinstance(projection, SphericalProjection) and projection.bandwidth == 8
+    assert projection.normalization == RangeNormalization(10.0, 5.0)
+    for key, value in model.state_dict().items():
+        assert torch.equal(rebuilt.state_dict()[key], value), key
+    assert not rebuilt.training
+    assert not list(tmp_path.glob(".*.tmp"))  # the atomic write left no temporary file
+
+
+def test_ddp_prefixes_are_removed(tmp_path: Path) -> None:
+    model = create_model("tiny")
+    prefixed = {f"module.{k}": v for k, v in model.state_dict().items()}
+    _save_tiny(tmp_path / "c.pt", state_dict=prefixed)
+    assert not any(k.startswith("module.") for k in load_checkpoint(tmp_path / "c.pt")["state_dict"])
+
+
+def test_projection_dicts_dispatch_on_kind() -> None:
+    sphere = SphericalProjection(16, RangeNormalization(1.0, 2.0), None)
+    again = projection_from_dict(projection_to_dict(sphere))
+    assert isinstance(again, SphericalProjection) and again.to_dict() == sphere.to_dict()
+    image = RangeProjection(height=16, width=64, fov_up_deg=2.0, fov_down_deg=-20.0, channels=("range", "z"))
+    d = projection_to_dict(image)
+    assert d["kind"] == "range_image"
+    assert projection_from_dict(d).to_dict() == image.to_dict()
+    with pytest.raises(ConfigError, match="projection kind"):
+        projection_from_dict({"kind": "cylinder"})
+
+
+def test_missing_file_raises_checkpoint_error(tmp_path: Path) -> None:
+    with pytest.raises(CheckpointError, match=r"absent\.pt: checkpoint file not found"):
+        load_checkpoint(tmp_path / "absent.pt")
+
+
+def test_foreign_files_raise_checkpoint_error_naming_the_file(tmp_path: Path) -> None:
+    (tmp_path / "text.pt").write_text("not a checkpoint")
+    with pytest.raises(CheckpointError, match=r"text\.pt: not a readable sphnet checkpoint"):
+        load_checkpoint(tmp_path / "text.pt")
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "plain.pt")
+    with pytest.raises(CheckpointError, match=r"plain\.pt: not a sphnet checkpoint"):
+        load_checkpoint(tmp_path / "plain.pt")
+    torch.save({"format": "sphnet-checkpoint", "obj": _Custom()}, tmp_path / "code.pt")
+    with pytest.raises(CheckpointError, match=r"code\.pt"):
+        load_checkpoint(tmp_path / "code.pt")
+
+
+def test_other_version_raises(tmp_path: Path) -> None:
+    _save_tiny(tmp_path / "c.pt")
+    raw = torch.load(tmp_path / "c.pt", weights_only=True)
+    raw["version"] = 99
+    torch.save(raw, tmp_path / "v99.pt")
+    with pytest.raises(CheckpointError, match="version 99 is not supported"):
+        load_checkpoint(tmp_path / "v99.pt")
+
+
+def test_checkpoint_of_another_model_raises(tmp_path: Path) -> None:
+    _save_tiny(tmp_path / "c.pt")
+    ckpt = load_checkpoint(tmp_path / "c.pt")
+    with pytest.raises(CheckpointError, match="holds a 'tiny' model, expected 'small'"):
+        model_from_checkpoint(ckpt, model_name="small")
+    ckpt["model"] = {"name": "small", "kwargs": {}}  # weights of tiny, architecture of small
+    with pytest.raises(CheckpointError, match="the weights do not fit the model"):
+        model_from_checkpoint(ckpt)
+    ckpt["model"] = {"name": "no_such_model", "kwargs": {}}
+    with pytest.raises(CheckpointError, match="cannot rebuild the model"):
+        model_from_checkpoint(ckpt)
+
+
+def test_checkpoint_of_another_taxonomy_raises(tmp_path: Path) -> None:
+    _save_tiny(tmp_path / "c.pt", taxonomy={"name": "semantickitti19", "class_names": ["a", "b"]})
+    with pytest.raises(CheckpointError, match="taxonomy 'semantickitti19'"):
+        model_from_checkpoint(load_checkpoint(tmp_path / "c.pt"))
+    _save_tiny(tmp_path / "d.pt")
+    with pytest.raises(CheckpointError, match="taxonomy"):
+        model_from_checkpoint(load_checkpoint(tmp_path / "d.pt"), class_names=["ignore", "car"])
+
+
+def test_unstorable_values_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="cannot store a value of type object"):
+        _save_tiny(tmp_path / "c.pt", metrics={"x": object()})
+    with pytest.raises(ConfigError, match="unknown parts"):
+        _save_tiny(tmp_path / "c.pt", optimiser={})
+    assert not (tmp_path / "c.pt").exists()

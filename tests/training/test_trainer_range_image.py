@@ -1,0 +1,71 @@
+"""The trainer on a range-image baseline: the projection follows the model, and the checkpoint rebuilds it."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from sphnet.data.simulate.writer import write_dataset
+from sphnet.errors import ConfigError
+from sphnet.projection import RangeProjection
+from sphnet.training.checkpoint import load_checkpoint, model_from_checkpoint
+from sphnet.training.config import load_config
+from sphnet.training.trainer import Trainer
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """One intra-op thread: on a shared 2-core machine, more threads spin against each other."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def sim_root(tmp_path_factory: pytest.TempPathFactory) -> str:
+    root = tmp_path_factory.mktemp("sim")
+    write_dataset(root, ["vlp16"], scans=2, seed=13, progress=False)
+    return str(root)
+
+
+def _sets(sim_root: str, out: str) -> list[str]:
+    return [
+        f"data.train.0.root={sim_root}",
+        f"data.val.0.root={sim_root}",
+        "model.name=squeezeseg",
+        "projection.height=16",
+        "projection.width=64",
+        "projection.fov_up_deg=15",
+        "projection.fov_down_deg=-15",
+        "projection.channels=range,z",
+        "epochs=1",
+        "batch_size=2",
+        "validation.knn=true",
+        f"out_dir={out}",
+        "progress=false",
+    ]
+
+
+@pytest.mark.filterwarnings("ignore:class weights:UserWarning")
+def test_range_image_model_trains_and_round_trips(sim_root: str, tmp_path) -> None:
+    trainer = Trainer(load_config(None, _sets(sim_root, str(tmp_path / "run"))), print_fn=None)
+    summary = trainer.fit()
+    trainer.close()
+    assert summary.steps == 1 and summary.best_checkpoint is not None
+    ckpt = load_checkpoint(summary.best_checkpoint)
+    assert ckpt["projection"]["kind"] == "range_image"
+    assert ckpt["model"]["kwargs"]["in_channels"] == 2  # one per projection channel
+    model, projection = model_from_checkpoint(ckpt)
+    assert isinstance(projection, RangeProjection) and projection.channels == ("range", "z")
+    assert model(torch.zeros(1, 2, 16, 64)).shape == (1, 6, 16, 64)
+    assert summary.metrics["groups"]["simulated"]["point"]["accuracy"] is not None
+
+
+def test_projection_kind_must_fit_the_model(sim_root: str, tmp_path) -> None:
+    sets = [*_sets(sim_root, str(tmp_path / "bad")), "projection.kind=sphere"]
+    with pytest.raises(ConfigError, match="takes a range_image input"):
+        Trainer(load_config(None, sets), print_fn=None)
+    sets = [f"data.train.0.root={sim_root}", "model.name=tiny", "projection.bandwidth=16", "progress=false"]
+    with pytest.raises(ConfigError, match="takes bandwidth 8"):
+        Trainer(load_config(None, [*sets, f"out_dir={tmp_path / 'b'}"]), print_fn=None)
