@@ -1,7 +1,7 @@
 # CPU training of the "small" SphNet preset (bandwidth 32, 64 x 64 cells) on simulated scans of several
 # sensors. Make the data first (SemanticKITTI layout, one sequence per sensor):
-#   sphnet simulate --sensor hdl64e,vlp16,os1_64 --scans 60 --seed 0 --out data/sim-train --quiet
-#   sphnet simulate --sensor hdl64e,vlp16,os1_64 --scans 10 --seed 1000 --out data/sim-val --quiet
+#   sphnet simulate --sensor hdl64e,vlp16,os1_64 --scans 100 --seed 0 --out data/sim-train --quiet
+#   sphnet simulate --sensor hdl64e,vlp16,os1_64 --scans 8 --seed 1000 --out data/sim-val --quiet
 #   sphnet train configs/small-sim.yaml
 model:
   name: small
@@ -17,7 +17,7 @@ data:
     - {name: simulated, root: data/sim-train, sequences: [all], label: sim-train}
   val:
     - {name: simulated, root: data/sim-val, sequences: [all], label: sim-val}
-  scans_per_epoch: 200     # per training dataset and epoch
+  scans_per_epoch: 150     # per training dataset and epoch
   val_scans: null
   workers: 1
   cache_dir: null
@@ -31,7 +31,7 @@ augmentation:
 loss:
   class_weights: inverse_sqrt
   lovasz_weight: 1.0
-epochs: 15
+epochs: 8
 batch_size: 4
 amp: false
 seed: 0
