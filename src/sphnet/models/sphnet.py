@@ -1,0 +1,368 @@
+r"""SphNet: an S2 -> SO(3) U-Net of spherical correlations for per-cell segmentation of spherical scans.
+
+Layout of a network with N levels (``features`` has 2N + 1 entries, ``bandwidths`` 2N + 2):
+
+    features   = [C_in, e_1, ..., e_N, d_1, ..., d_{N-1}, num_classes]
+    bandwidths = [b_input, be_1, ..., be_N, bd_1, ..., bd_N, b_output]
+
+- encoder level 1: S2Conv(C_in -> e_1, b_input -> be_1), BN, PReLU, SO3Conv(e_1 -> e_1), BN, PReLU;
+  level k >= 2: resample be_{k-1} -> be_k (SO3Pool: exact degree truncation), SO3Conv(e_{k-1} -> e_k), BN,
+  PReLU, SO3Conv(e_k -> e_k), BN, PReLU; Dropout3d in the last ``dropout_levels`` levels.
+
+With ``fuse_resampling`` (default) the same function is computed with fewer transforms: SO3Pool followed by
+a conv is the conv reading degrees l < be_k straight from the finer grid (SO3Conv(b_in=be_{k-1},
+b_out=be_k)); unpooling + skip concatenation is a concatenation of spectra (the unpooled one zero-padded);
+the last synthesis + gamma-mean is an S2 synthesis of the n = 0 coefficients. ``fuse_resampling=False``
+builds explicit SO3Pool / SO3Unpool modules (same parameters, same state dict).
+- decoder block k: its input is e_N (k = 1) or cat([encoder output at bandwidth bd_k, SO3Unpool(d_{k-1})])
+  (skip first, as in S2AE; the skip exists at every bandwidth that encoder and decoder share, and is
+  absent where no encoder level has bd_k); SO3Conv(-> e_{N+1-k}), BN, PReLU, SO3Conv(-> d_k), BN, PReLU. The
+  last convolution (-> num_classes) has no BN/PReLU and synthesises its spectrum (l < bd_N) on the grid of
+  b_output (spectral zero-padding), then :func:`~sphnet.nn.integrate_gamma` gives logits on S2.
+
+Blocks are Conv -> BatchNorm3d -> PReLU (one shared slope, as in S2AE). BatchNorm statistics are uniform over
+the grid cells (the SOFT grid oversamples the poles). Nonlinearities act on grid samples, so the network is
+exactly equivariant only for rotations about z by a multiple of the grid step common to all bandwidths
+(an alpha roll); for other rotations the error is measured (benchmarks/model.py), not zero.
+
+Input `[batch, C_in, 2 b_input, 2 b_input]`: by default 2 channels, the range normalised with
+``range_mean``/``range_std`` (0 in empty cells) and the occupancy (1/0) from ``sphnet.projection``; the
+constants are part of the config so that they travel with the weights. Output logits
+`[batch, num_classes, 2 b_output, 2 b_output]`.
+
+Presets (``sphnet.models.create_model(name, **overrides)``): ``paper`` (S2AE's live model, 2 input
+channels, 8 x 8 distinct kernel rotations), ``small`` (a CPU-trainable version, under 1/20 of the paper's
+operations) and ``tiny`` (for tests).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from torch import nn
+
+from sphnet.errors import ConfigError
+from sphnet.models._registry import register_model
+from sphnet.nn import (
+    GammaReduction,
+    S2Conv,
+    SO3Conv,
+    SO3KernelGrid,
+    SO3Pool,
+    SO3Unpool,
+    integrate_gamma,
+    integrate_gamma_coefficients,
+    s2_near_identity_grid,
+    so3_coefficients,
+    so3_near_identity_grid,
+)
+
+__all__ = ["SphNet", "SphNetConfig", "paper", "small", "tiny"]
+
+
+@dataclass(frozen=True)
+class SphNetConfig:
+    """Hyper-parameters of :class:`SphNet` (defaults = the ``paper`` preset with 6 classes)."""
+
+    # [C_in, e_1..e_N, d_1..d_{N-1}, num_classes]: channel widths (S2AE live model, 2 input channels)
+    features: tuple[int, ...] = (2, 40, 50, 120, 200, 120, 50, 40, 6)
+    # [b_input, be_1..be_N, bd_1..bd_N, b_output]; S2AE's dead bottleneck entry (8) is dropped
+    bandwidths: tuple[int, ...] = (50, 40, 30, 20, 10, 10, 20, 30, 40, 50)
+    # ring angle of the S2 kernel of the first layer (radians)
+    s2_kernel_beta: float = math.pi / 16
+    # ring angle of the SO(3) kernels of encoder levels 1..N (kernel support grows as the bandwidth falls)
+    encoder_kernel_betas: tuple[float, ...] = (math.pi / 16, math.pi / 8, math.pi / 4, math.pi / 2)
+    # ring angle of the SO(3) kernels of decoder blocks 1..N
+    decoder_kernel_betas: tuple[float, ...] = (math.pi / 2, math.pi / 4, math.pi / 8, math.pi / 16)
+    # rings per kernel (at beta * k / n_beta, k = 1..n_beta), tilt directions per ring, twists per direction
+    n_beta: int = 1
+    n_alpha: int = 8
+    n_gamma: int = 8
+    # Dropout3d probability, applied after the last `dropout_levels` encoder levels (S2AE: 0.05 on 3)
+    dropout: float = 0.05
+    dropout_levels: int = 3
+    # reduction over gamma of the last SO(3) signal: "mean" (exact integral / 2 pi) or "max"
+    output_reduction: GammaReduction = "mean"
+    # recompute spectral products in the backward pass (saves memory when training large presets)
+    checkpoint: bool = False
+    # fuse pooling into the next conv, unpooling + skip concatenation into a spectral concatenation, and the
+    # last synthesis + gamma-mean into an S2 synthesis: the same function with fewer transforms
+    fuse_resampling: bool = True
+    # input normalisation constants used by sphnet.projection: channel 0 = (range - mean) / std
+    range_mean: float = 0.0
+    range_std: float = 1.0
+    # free-form names of the classes (the taxonomy the weights were trained for), optional
+    class_names: tuple[str, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        for name in ("features", "bandwidths", "encoder_kernel_betas", "decoder_kernel_betas", "class_names"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        f, b = self.features, self.bandwidths
+        if len(f) < 3 or len(f) % 2 == 0:
+            raise ConfigError(f"SphNetConfig.features: expected 2N + 1 >= 3 entries, got {len(f)}: {list(f)}")
+        levels = (len(f) - 1) // 2
+        if len(b) != 2 * levels + 2:
+            raise ConfigError(
+                f"SphNetConfig.bandwidths: expected 2N + 2 = {2 * levels + 2} entries for {levels} levels "
+                f"(features has {len(f)}), got {len(b)}: {list(b)}"
+            )
+        for name, values in (("features", f), ("bandwidths", b)):
+            if any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in values):
+                raise ConfigError(f"SphNetConfig.{name}: expected positive ints, got {list(values)}")
+        for name in ("encoder_kernel_betas", "decoder_kernel_betas"):
+            betas = getattr(self, name)
+            if len(betas) != levels:
+                raise ConfigError(
+                    f"SphNetConfig.{name}: expected one ring angle per level ({levels}), got {list(betas)}"
+                )
+        if b[-1] < b[-2]:
+            raise ConfigError(
+                f"SphNetConfig.bandwidths: the output grid bandwidth {b[-1]} must be >= the last decoder "
+                f"bandwidth {b[-2]}"
+            )
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError(f"SphNetConfig.dropout: expected a probability in [0, 1), got {self.dropout}")
+        if not 0 <= self.dropout_levels <= levels:
+            raise ConfigError(f"SphNetConfig.dropout_levels: expected 0..{levels}, got {self.dropout_levels}")
+        if self.output_reduction not in ("mean", "max"):
+            raise ConfigError(
+                f"SphNetConfig.output_reduction: expected 'mean' or 'max', got {self.output_reduction!r}"
+            )
+        if self.range_std <= 0:
+            raise ConfigError(f"SphNetConfig.range_std: expected > 0, got {self.range_std}")
+        if self.class_names and len(self.class_names) != f[-1]:
+            raise ConfigError(
+                f"SphNetConfig.class_names: expected {f[-1]} names (num_classes), got {len(self.class_names)}"
+            )
+
+    @property
+    def levels(self) -> int:
+        return (len(self.features) - 1) // 2
+
+    @property
+    def in_channels(self) -> int:
+        return self.features[0]
+
+    @property
+    def num_classes(self) -> int:
+        return self.features[-1]
+
+    @property
+    def input_bandwidth(self) -> int:
+        return self.bandwidths[0]
+
+    @property
+    def output_bandwidth(self) -> int:
+        return self.bandwidths[-1]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python form (lists) for checkpoints and YAML."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> SphNetConfig:
+        """Inverse of :meth:`to_dict`; unknown keys raise ConfigError naming the closest valid key."""
+        return cls(**_checked_fields(values))
+
+
+def _checked_fields(values: dict[str, Any]) -> dict[str, Any]:
+    known = [f.name for f in dataclasses.fields(SphNetConfig)]
+    for key in values:
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise ConfigError(f"SphNetConfig: unknown key '{key}'{hint} (valid: {', '.join(known)})")
+    return dict(values)
+
+
+class _Block(nn.Sequential):
+    """Conv -> BatchNorm3d -> PReLU."""
+
+    def __init__(self, conv: nn.Module, channels: int) -> None:
+        super().__init__(conv, nn.BatchNorm3d(channels), nn.PReLU())
+
+
+def _resampler(b_in: int, b_out: int) -> nn.Module:
+    if b_out < b_in:
+        return SO3Pool(b_in, b_out)
+    if b_out > b_in:
+        return SO3Unpool(b_in, b_out)
+    return nn.Identity()
+
+
+class SphNet(nn.Module):
+    """The SphNet encoder-decoder (see the module docstring for the layout).
+
+    Args:
+        config: hyper-parameters; :class:`SphNetConfig` defaults are the paper preset.
+    """
+
+    def __init__(self, config: SphNetConfig | None = None) -> None:
+        super().__init__()
+        cfg = SphNetConfig() if config is None else config
+        self.config = cfg
+        n, f, b = cfg.levels, cfg.features, cfg.bandwidths
+        enc_b = b[1 : n + 1]
+        dec_b = b[n + 1 : 2 * n + 1]
+        ckpt = cfg.checkpoint
+
+        def so3_grid(beta: float) -> SO3KernelGrid:
+            return so3_near_identity_grid(beta, cfg.n_alpha, cfg.n_beta, cfg.n_gamma)
+
+        fuse = cfg.fuse_resampling
+        self.downsample = nn.ModuleList()
+        self.encoder = nn.ModuleList()
+        for k in range(1, n + 1):
+            width, grid = f[k], so3_grid(cfg.encoder_kernel_betas[k - 1])
+            if k == 1:
+                s2_grid = s2_near_identity_grid(cfg.s2_kernel_beta, cfg.n_alpha, cfg.n_beta)
+                self.downsample.append(nn.Identity())
+                layers: list[nn.Module] = [_Block(S2Conv(f[0], width, b[0], enc_b[0], s2_grid), width)]
+            else:
+                # fused: SO3Conv(b_prev -> b) keeps degrees l < b, i.e. SO3Pool and the conv in one step
+                b_first = enc_b[k - 2] if fuse else enc_b[k - 1]
+                self.downsample.append(nn.Identity() if fuse else _resampler(enc_b[k - 2], enc_b[k - 1]))
+                conv = SO3Conv(f[k - 1], width, b_first, enc_b[k - 1], grid, checkpoint=ckpt)
+                layers = [_Block(conv, width)]
+            layers.append(
+                _Block(SO3Conv(width, width, enc_b[k - 1], enc_b[k - 1], grid, checkpoint=ckpt), width)
+            )
+            if k > n - cfg.dropout_levels and cfg.dropout > 0:
+                layers.append(nn.Dropout3d(cfg.dropout))
+            self.encoder.append(nn.Sequential(*layers))
+
+        # skip source per decoder block: the last encoder level with the same bandwidth (None: no skip)
+        self.skip_levels: list[int | None] = [None]
+        for k in range(2, n + 1):
+            matches = [i for i in range(n) if enc_b[i] == dec_b[k - 1]]
+            self.skip_levels.append(matches[-1] if matches else None)
+
+        self.upsample = nn.ModuleList()
+        self.decoder = nn.ModuleList()
+        for k in range(1, n + 1):
+            bk, grid = dec_b[k - 1], so3_grid(cfg.decoder_kernel_betas[k - 1])
+            b_prev = enc_b[-1] if k == 1 else dec_b[k - 2]
+            if k == 1:
+                c_in = f[n]
+            else:
+                skip = self.skip_levels[k - 1]
+                c_in = f[n + k - 1] + (f[skip + 1] if skip is not None else 0)
+            # fused: block 1 resamples inside its conv; blocks k >= 2 get their input as a spectrum
+            self.upsample.append(nn.Identity() if fuse else _resampler(b_prev, bk))
+            b_first = b_prev if (fuse and k == 1) else bk
+            mid, c_out = f[n + 1 - k], f[n + k]
+            first = _Block(SO3Conv(c_in, mid, b_first, bk, grid, checkpoint=ckpt), mid)
+            if k < n:
+                second: nn.Module = _Block(SO3Conv(mid, c_out, bk, bk, grid, checkpoint=ckpt), c_out)
+            else:
+                second = SO3Conv(mid, c_out, bk, bk, grid, b_grid_out=b[-1], checkpoint=ckpt)
+            self.decoder.append(nn.Sequential(first, second))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x `[batch, C_in, 2 b_in, 2 b_in]` -> logits `[batch, num_classes, 2 b_out, 2 b_out]`.
+
+        (b_in = bandwidths[0], b_out = bandwidths[-1].)
+        """
+        cfg = self.config
+        side = 2 * cfg.input_bandwidth
+        if x.ndim != 4 or x.shape[1] != cfg.in_channels or tuple(x.shape[2:]) != (side, side):
+            raise ValueError(
+                f"SphNet: expected input [batch, {cfg.in_channels}, {side}, {side}], got {list(x.shape)}"
+            )
+        fuse = cfg.fuse_resampling
+        skips = []
+        h = x
+        for down, level in zip(self.downsample, self.encoder, strict=True):
+            h = level(down(h))
+            skips.append(h)
+        last = len(self.decoder) - 1
+        for k, (up, block) in enumerate(zip(self.upsample, self.decoder, strict=True)):
+            first, second = block[0], block[1]
+            skip = self.skip_levels[k]
+            if fuse and k > 0:
+                # cat([skip, unpool(h)]) in the spectral domain: unpooling is zero-padding of h's spectrum
+                conv = first[0]
+                parts = [so3_coefficients(h, conv.degrees)]
+                if skip is not None:
+                    parts.insert(0, so3_coefficients(skips[skip], conv.degrees))
+                h = first[2](first[1](conv.forward_coefficients(torch.cat(parts, dim=1))))
+            else:
+                h = up(h)
+                if skip is not None:
+                    h = torch.cat([skips[skip], h], dim=1)
+                h = first(h)
+            if k == last and fuse and cfg.output_reduction == "mean":
+                # the gamma-mean keeps the n = 0 coefficients: synthesise them on S2 directly
+                coeffs = second.spectral_forward(so3_coefficients(h, second.degrees))
+                logits = integrate_gamma_coefficients(coeffs, cfg.output_bandwidth)
+                return logits if second.bias is None else logits + second.bias.view(1, -1, 1, 1)
+            h = second(h)
+        return integrate_gamma(h, cfg.output_reduction)
+
+    def extra_repr(self) -> str:
+        cfg = self.config
+        return f"features={list(cfg.features)}, bandwidths={list(cfg.bandwidths)}"
+
+
+def _build(base: SphNetConfig, overrides: dict[str, Any], num_classes: int | None) -> SphNet:
+    device = overrides.pop("device", None)
+    dtype = overrides.pop("dtype", None)
+    values = _checked_fields(overrides)
+    if num_classes is not None:
+        features = tuple(values.get("features", base.features))
+        values["features"] = (*features[:-1], num_classes)
+    model = SphNet(dataclasses.replace(base, **values))
+    if device is not None or dtype is not None:
+        model = model.to(device=device, dtype=dtype)
+    return model
+
+
+@register_model
+def paper(num_classes: int = 6, **overrides: Any) -> SphNet:
+    """S2AE's live model at bandwidth 50 with 2 input channels and 8 x 8 distinct kernel rotations.
+
+    features [2, 40, 50, 120, 200, 120, 50, 40, C], bandwidths [50, 40, 30, 20, 10, 10, 20, 30, 40, 50],
+    kernel rings at pi/16, pi/8, pi/4, pi/2 by bandwidth 40, 30, 20, 10; Dropout3d(0.05) on the last three
+    encoder levels. Keyword overrides replace :class:`SphNetConfig` fields (``device``/``dtype`` move it).
+    """
+    return _build(SphNetConfig(), overrides, num_classes)
+
+
+_SMALL = SphNetConfig(
+    features=(2, 16, 24, 32, 48, 32, 24, 16, 6),
+    bandwidths=(32, 24, 16, 12, 8, 8, 12, 16, 24, 32),
+)
+
+
+@register_model
+def small(num_classes: int = 6, **overrides: Any) -> SphNet:
+    """The paper's layout shrunk for CPU training: bandwidth 32 input (64 x 64 cells), 4 levels.
+
+    features [2, 16, 24, 32, 48, 32, 24, 16, C], bandwidths [32, 24, 16, 12, 8, 8, 12, 16, 24, 32], the
+    paper's kernel grids (rings pi/16, pi/8, pi/4, pi/2; 8 x 8 rotations); about 1/26 of the paper's
+    operations per scan (docs/benchmarks/model.md).
+    """
+    return _build(_SMALL, overrides, num_classes)
+
+
+_TINY = SphNetConfig(
+    features=(2, 4, 6, 4, 6),
+    bandwidths=(8, 6, 4, 4, 6, 8),
+    encoder_kernel_betas=(math.pi / 8, math.pi / 4),
+    decoder_kernel_betas=(math.pi / 4, math.pi / 8),
+    s2_kernel_beta=math.pi / 8,
+    n_alpha=4,
+    n_gamma=4,
+    dropout_levels=1,
+)
+
+
+@register_model
+def tiny(num_classes: int = 6, **overrides: Any) -> SphNet:
+    """Two levels at bandwidths 6 and 4, input/output bandwidth 8 (16 x 16 cells), 4 x 4 kernels (tests)."""
+    return _build(_TINY, overrides, num_classes)
