@@ -26,6 +26,9 @@ import torch
 
 from sphnet._io import atomic_open
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import cpu_model
+
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_FORWARD_S = 5.0
 TARGET_FORWARD_GB = 1.5
@@ -240,15 +243,7 @@ def algorithms(b: int, c_in: int, c_out: int) -> dict:
 
 
 def _machine() -> str:
-    model = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
+    return f"{cpu_model()}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
 
 
 def main() -> None:

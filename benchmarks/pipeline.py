@@ -1,0 +1,175 @@
+"""Pipeline benchmark: training throughput and peak memory per preset, and the inference time of one scan
+split into reading, sampling, network and back-projection (the paper's runtime figure).
+
+Writes docs/benchmarks/pipeline.md and .json. Run: ``python benchmarks/pipeline.py [--threads 2]``.
+
+Training: one optimiser step of SGD (the paper recipe) on weighted CE + Lovász-softmax, over grids of
+simulated HDL-64E scans, timed after one warm-up step; every preset runs in a fresh subprocess so that its
+peak resident memory (ru_maxrss) is its own. Inference: ``Segmenter.segment_file`` on simulated scans
+written to disk (untrained weights: the time does not depend on them), kNN refinement on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine_info, machine_markdown, write_outputs
+from sphnet.data.simulate import write_dataset
+from sphnet.inference import Segmenter
+from sphnet.models import create_model
+from sphnet.projection import SphericalProjection
+from sphnet.training.checkpoint import save_checkpoint
+from sphnet.training.losses import SegmentationLoss
+
+PRESETS = {"small": 4, "paper": 2}  # preset -> batch size (the configs' batch sizes: small-sim 4, paper 5-6)
+
+
+def _scans(root: Path, count: int) -> list[Path]:
+    write_dataset(root, ["hdl64e"], scene="urban", scans=count, seed=3, progress=False)
+    return sorted((root / "sequences" / "00" / "velodyne").glob("*.bin"))
+
+
+def train_case(preset: str, batch: int, steps: int) -> dict[str, float]:
+    """Seconds per optimiser step and scans/s for ``preset`` (run inside a fresh process)."""
+    from sphnet.data.formats import read_scan
+    from sphnet.data.taxonomy import load_label_map
+
+    model = create_model(preset)
+    b = model.config.input_bandwidth
+    projection = SphericalProjection(b)
+    label_map = load_label_map("semantickitti")
+    with tempfile.TemporaryDirectory() as tmp:
+        grids, targets = [], []
+        for path in _scans(Path(tmp), batch):
+            scan = read_scan(path)
+            sample = projection(scan.points, torch.from_numpy(label_map.map(scan.labels).astype(np.int64)))
+            grids.append(sample.grid)
+            targets.append(sample.cell_labels)
+    x, y = torch.stack(grids), torch.stack(targets)
+    loss_fn = SegmentationLoss()
+    opt = torch.optim.SGD(model.parameters(), lr=5e-3, momentum=0.9, nesterov=True, weight_decay=1e-4)
+    model.train()
+    times = []
+    for _ in range(steps + 1):
+        start = time.perf_counter()
+        opt.zero_grad(set_to_none=True)
+        total, _ = loss_fn(model(x), y)
+        total.backward()
+        opt.step()
+        times.append(time.perf_counter() - start)
+    step = min(times[1:])
+    return {
+        "preset": preset,
+        "bandwidth": b,
+        "batch": batch,
+        "step_s": step,
+        "scans_per_s": batch / step,
+        "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+    }
+
+
+def inference_case(preset: str, scans: int) -> dict[str, float]:
+    model = create_model(preset).eval()
+    projection = SphericalProjection(model.config.input_bandwidth)
+    with tempfile.TemporaryDirectory() as tmp:
+        ckpt = Path(tmp) / "model.pt"
+        save_checkpoint(
+            ckpt, model={"name": preset, "kwargs": {}}, state_dict=model.state_dict(), projection=projection
+        )
+        segmenter = Segmenter.from_checkpoint(ckpt)
+        paths = _scans(Path(tmp) / "data", scans + 1)
+        segmenter.segment_file(paths[0])  # warm-up: tables and plans
+        rows = []
+        for path in paths[1:]:
+            rows.append(segmenter.segment_file(path).timings.to_dict())
+    best = {k: min(r[k] for r in rows) for k in rows[0]}
+    best.update(preset=preset, bandwidth=model.config.input_bandwidth)
+    return best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=2)
+    parser.add_argument("--scans", type=int, default=3)
+    parser.add_argument("--train-case", help=argparse.SUPPRESS)  # internal: one preset in a subprocess
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    if args.train_case:
+        print(json.dumps(train_case(args.train_case, PRESETS[args.train_case], args.steps)))
+        return
+
+    training = []
+    for preset in PRESETS:
+        out = subprocess.run(
+            [
+                sys.executable,
+                __file__,
+                "--train-case",
+                preset,
+                "--threads",
+                str(args.threads),
+                "--steps",
+                str(args.steps),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        training.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(training[-1])
+    inference = [inference_case(p, args.scans) for p in ("small", "paper")]
+    for row in inference:
+        print(row)
+
+    info = machine_info()
+    md = [
+        "# Pipeline benchmark",
+        "",
+        "Produced by `python benchmarks/pipeline.py` (part of `make bench`). CPU, float32.",
+        "",
+        "## Machine",
+        machine_markdown(info),
+        "",
+        "## Training step (SGD, weighted CE + Lovász, simulated HDL-64E grids)",
+        "",
+        "| preset | bandwidth | batch | s per step (min) | scans / s | peak RSS GB |",
+        "|---|---|---|---|---|---|",
+    ]
+    md += [
+        f"| {r['preset']} | {r['bandwidth']} | {r['batch']} | {r['step_s']:.2f} | {r['scans_per_s']:.2f} | "
+        f"{r['peak_rss_gb']:.2f} |"
+        for r in training
+    ]
+    md += [
+        "",
+        "## Inference of one scan (`Segmenter.segment_file`, ~120k points, kNN on; min over scans, ms)",
+        "",
+        "| preset | bandwidth | reading | sampling | network | back-projection | total |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    md += [
+        f"| {r['preset']} | {r['bandwidth']} | {r['reading'] * 1e3:.0f} | {r['sampling'] * 1e3:.0f} | "
+        f"{r['network'] * 1e3:.0f} | {r['back_projection'] * 1e3:.0f} | {r['total'] * 1e3:.0f} |"
+        for r in inference
+    ]
+    md.append("")
+    path = write_outputs(
+        "pipeline", "\n".join(md), {"machine": info, "training": training, "inference": inference}
+    )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
