@@ -13,12 +13,12 @@ S2 table: ``s2_table(b)`` `[b (m), 2b (j), b (l)]` with d^l_{m0}(beta_j), zero f
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from sphnet._cache import tensor_cache
 from sphnet.harmonics._grids import dh_grid
 from sphnet.harmonics._layout import so3_num_coeffs, so3_offset
 from sphnet.harmonics._wigner import wigner_d_packed
@@ -26,7 +26,7 @@ from sphnet.harmonics._wigner import wigner_d_packed
 _CACHE_SIZE = 16
 
 
-@functools.lru_cache(maxsize=_CACHE_SIZE)
+@tensor_cache(maxsize=_CACHE_SIZE)
 def _so3_table_cpu64(b: int) -> tuple[torch.Tensor, ...]:
     beta, _ = dh_grid(b)
     m = torch.tensor([k for k in range(b) for _ in range(k + 1)], dtype=torch.int64)
@@ -41,7 +41,7 @@ def _so3_table_cpu64(b: int) -> tuple[torch.Tensor, ...]:
     return tuple(blocks)
 
 
-@functools.lru_cache(maxsize=_CACHE_SIZE)
+@tensor_cache(maxsize=_CACHE_SIZE)
 def so3_table(b: int, dtype: torch.dtype = torch.float64,
               device: torch.device | str = "cpu") -> tuple[torch.Tensor, ...]:
     """Quarter-triangle Wigner-d table of bandwidth b (see the module docstring); blocks indexed by k."""
@@ -57,7 +57,7 @@ def so3_table(b: int, dtype: torch.dtype = torch.float64,
     return tuple(out)
 
 
-@functools.lru_cache(maxsize=_CACHE_SIZE)
+@tensor_cache(maxsize=_CACHE_SIZE)
 def s2_table(b: int, dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu") -> torch.Tensor:
     """Padded S2 table `[b (m), 2b (j), b (l)]` of d^l_{m0}(beta_j), zero where l < m."""
     if dtype != torch.float64 or torch.device(device).type != "cpu":
@@ -91,7 +91,7 @@ class SO3Plan:
     product_sign: torch.Tensor  # [Ntot] float64, 0 for none
 
 
-@functools.lru_cache(maxsize=_CACHE_SIZE)
+@tensor_cache(maxsize=_CACHE_SIZE)
 def so3_plan(l_max: int) -> SO3Plan:
     """Index maps of :class:`SO3Plan` for degrees l < l_max (numpy, well under a second at l_max = 128)."""
     L = l_max

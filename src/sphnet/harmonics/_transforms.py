@@ -19,12 +19,12 @@ the padded [m, n, l] product.
 
 from __future__ import annotations
 
-import functools
 import math
 
 import torch
 import torch.nn.functional as F
 
+from sphnet._cache import tensor_cache
 from sphnet.harmonics._grids import dh_weights, so3_weights
 from sphnet.harmonics._layout import (
     s2_degree_norms,
@@ -67,7 +67,7 @@ def _check_grid(b: int, l_max: int, name: str) -> None:
         raise ValueError(f"{name}: grid bandwidth must be an int >= l_max = {l_max}, got {b!r}")
 
 
-@functools.lru_cache(maxsize=64)
+@tensor_cache(maxsize=64)
 def _quadrature(kind: str, b: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     return (dh_weights(b) if kind == "s2" else so3_weights(b)).to(device=device, dtype=dtype)
 
@@ -77,7 +77,7 @@ def _half_weights(l_max: int) -> torch.Tensor:
     return torch.cat([(1.0 + (torch.arange(l + 1) > 0).double()).repeat(2 * l + 1) for l in range(l_max)])
 
 
-@functools.lru_cache(maxsize=64)
+@tensor_cache(maxsize=64)
 def _so3_gather(l_max: int, rows: int, device: torch.device, dtype: torch.dtype, adjoint: bool):
     """Index maps between packed coefficients `[rows, P, 2]` and the product buffer `[Ntot, rows, 2]`.
 
@@ -202,7 +202,7 @@ class _SO3IFFT(torch.autograd.Function):
         return _so3_analysis(grad, ctx.l_max, weighted=False, adjoint=True), None, None
 
 
-@functools.lru_cache(maxsize=64)
+@tensor_cache(maxsize=64)
 def _s2_device_plan(l_max: int, device: torch.device, dtype: torch.dtype):
     l_idx = torch.tensor([l for l in range(l_max) for _ in range(l + 1)], dtype=torch.int64)
     m_idx = torch.tensor([m for l in range(l_max) for m in range(l + 1)], dtype=torch.int64)

@@ -17,13 +17,13 @@ Tensor layout: `[..., beta, alpha, gamma]` (each 2b) -> `[..., beta, alpha]`.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Literal
 
 import torch
 from torch import nn
 
+from sphnet._cache import tensor_cache
 from sphnet.errors import ConfigError
 from sphnet.harmonics import s2_ifft, so3_num_coeffs, so3_offset
 
@@ -52,7 +52,7 @@ def _degrees_of(size: int) -> int:
     return degrees
 
 
-@functools.lru_cache(maxsize=64)
+@tensor_cache(maxsize=64)
 def _n0_index(degrees: int) -> torch.Tensor:
     """Flat SO(3) indices of (l, m, n = 0), m = 0..l, in S2 order l (l+1)/2 + m."""
     return torch.tensor(

@@ -27,7 +27,6 @@ index), which also breaks ties by index. Cost O(N + (2b)^2), no sorting.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from sphnet._cache import tensor_cache
 from sphnet.errors import ConfigError, InputArrayError
 from sphnet.projection.knn import KnnParameters, knn_refine_labels
 
@@ -252,7 +252,7 @@ class _BinTables:
     alpha_bound: torch.Tensor  # [2 (alpha_steps + 1)] float32, t_alpha of that edge (+-inf outside the half)
 
 
-@functools.lru_cache(maxsize=32)
+@tensor_cache(maxsize=32)
 def _bin_tables(b: int, device: torch.device) -> _BinTables:
     """Edge tables for the binning of :func:`_cells_and_ranges`, built in float64.
 
