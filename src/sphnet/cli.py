@@ -238,12 +238,28 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
 
 
 # Each entry adds one sub-command; commands register here and nowhere else.
+def _cmd_export(args: argparse.Namespace) -> int:
+    from sphnet.training.checkpoint import export_weights
+
+    export_weights(args.checkpoint, args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _add_export(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="copy a checkpoint without its training state (for inference)")
+    p.add_argument("checkpoint", help="a checkpoint written by sphnet train, e.g. runs/small-sim/best.pt")
+    p.add_argument("out", help="where to write the inference-only checkpoint")
+    p.set_defaults(func=_cmd_export)
+
+
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_demo,
     _add_simulate,
     _add_segment,
     _add_evaluate,
     _add_train,
+    _add_export,
 ]
 
 

@@ -130,3 +130,22 @@ def test_unstorable_values_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="unknown parts"):
         _save_tiny(tmp_path / "c.pt", optimiser={})
     assert not (tmp_path / "c.pt").exists()
+
+
+def test_export_keeps_what_inference_needs_and_drops_the_training_state(tmp_path):
+    from sphnet.cli import main
+    from sphnet.models import create_model
+    from sphnet.projection import SphericalProjection
+    from sphnet.training.checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
+
+    model = create_model("tiny")
+    src, dst = tmp_path / "last.pt", tmp_path / "weights.pt"
+    save_checkpoint(src, model={"name": "tiny", "kwargs": {}}, state_dict=model.state_dict(),
+                    projection=SphericalProjection(8), config={"epochs": 1},
+                    training={"epoch": 1, "optimizer": {"lr": 0.1}})
+    assert main(["export", str(src), str(dst)]) == 0
+    ckpt = load_checkpoint(dst)
+    assert ckpt["training"] is None and ckpt["config"] == {"epochs": 1}
+    rebuilt, _ = model_from_checkpoint(ckpt)
+    assert all(torch.equal(a, b) for a, b in zip(rebuilt.state_dict().values(), model.state_dict().values(),
+                                                  strict=True))

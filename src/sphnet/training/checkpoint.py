@@ -168,6 +168,12 @@ def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.devi
     return ckpt
 
 
+def export_weights(source: str | os.PathLike[str], target: str | os.PathLike[str]) -> None:
+    """Copy a checkpoint without its training state (optimiser, scheduler, RNG): what inference needs."""
+    ckpt = load_checkpoint(source)
+    save_checkpoint(target, **{k: ckpt[k] for k in _KEYS if k != "training"})
+
+
 def _where(ckpt: Mapping[str, Any]) -> str:
     return str(ckpt.get("path", "checkpoint"))
 
