@@ -69,3 +69,18 @@ def test_projection_kind_must_fit_the_model(sim_root: str, tmp_path) -> None:
     sets = [f"data.train.0.root={sim_root}", "model.name=tiny", "projection.bandwidth=16", "progress=false"]
     with pytest.raises(ConfigError, match="takes bandwidth 8"):
         Trainer(load_config(None, [*sets, f"out_dir={tmp_path / 'b'}"]), print_fn=None)
+
+
+def test_range_image_fov_defaults_to_the_largest_of_the_training_sensors(sim_root: str, tmp_path) -> None:
+    other = tmp_path / "hdl64e"
+    write_dataset(other, ["hdl64e"], scans=1, seed=14, progress=False)
+    sets = [s for s in _sets(sim_root, str(tmp_path / "run")) if "fov" not in s]
+    sets.append(f"data.train.1.root={other}")
+    trainer = Trainer(load_config(None, sets), print_fn=None)
+    trainer.close()
+    from sphnet.data.sensors import load_sensor
+
+    vlp16, hdl64e = load_sensor("vlp16"), load_sensor("hdl64e")
+    assert trainer.projection.fov_up_deg == pytest.approx(max(vlp16.fov_up_deg, hdl64e.fov_up_deg))
+    assert trainer.projection.fov_down_deg == pytest.approx(min(vlp16.fov_down_deg, hdl64e.fov_down_deg))
+    assert [d.sensors for d in trainer.config.data.train] == [["vlp16"], ["hdl64e"]]

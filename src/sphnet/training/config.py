@@ -66,8 +66,9 @@ class ProjectionConfig:
     # range image
     height: int = 64  # rows
     width: int = 2048  # columns
-    fov_up_deg: float = 3.0  # upper edge of the vertical field of view, degrees
-    fov_down_deg: float = -25.0  # lower edge, degrees
+    fov_up_deg: float | None = None  # upper edge of the vertical field of view, degrees; None: see below
+    fov_down_deg: float | None = None  # lower edge; None: the largest field of view of the training sensors
+    # (their shipped profiles), or +3 / -25 deg when no training sensor has a profile
     channels: list[str] = field(default_factory=lambda: ["range"])  # subset of range, x, y, z, remission
 
 
@@ -81,6 +82,7 @@ class DatasetConfig:
     sequences: list[str] | None = None  # SemanticKITTI-layout sequences instead of a split ("all" or ids)
     label_map: str | None = None  # label map name or YAML path; None: the dataset's default
     label: str | None = None  # name in logs and metrics; None: NAME or NAME/SPLIT
+    sensors: list[str] | None = None  # filled at start-up: the sensors this dataset lists (kept with the run)
 
 
 @dataclass

@@ -235,6 +235,8 @@ class Trainer:
         self.tensorboard = self._tensorboard()  # fails early when the package is missing
         _seed_all(config.seed)
         self.train_sets = [_open(d) for d in config.data.train]
+        for entry, dataset in zip(config.data.train, self.train_sets, strict=True):
+            entry.sensors = list(dataset.sensors())  # recorded in config.yaml and the checkpoints
         self.val_sets = [(dataset_label(d), _open(d)) for d in config.data.val]
         self.model_name, self.model_kwargs, model = self._build_model()
         self.projection = self._projection(model, ckpt)
@@ -379,15 +381,27 @@ class Trainer:
                 p.range_std if c == "range" and p.range_std is not None else BONNETAL_STD[c]
                 for c in p.channels
             )
+        fov_up, fov_down = self._training_field_of_view()
         return RangeProjection(
             height=p.height,
             width=p.width,
-            fov_up_deg=p.fov_up_deg,
-            fov_down_deg=p.fov_down_deg,
+            fov_up_deg=fov_up if p.fov_up_deg is None else p.fov_up_deg,
+            fov_down_deg=fov_down if p.fov_down_deg is None else p.fov_down_deg,
             channels=tuple(p.channels),
             mean=mean,
             std=std,
         )
+
+    def _training_field_of_view(self) -> tuple[float, float]:
+        """(fov_up, fov_down) in degrees: the largest field of view among the training sensors' profiles."""
+        from sphnet.data.sensors import list_sensors, load_sensor
+        from sphnet.projection.range_image import largest_field_of_view
+
+        known = set(list_sensors())
+        names = {n for entry in self.config.data.train for n in entry.sensors or () if n in known}
+        if not names:
+            return 3.0, -25.0
+        return largest_field_of_view([load_sensor(n) for n in sorted(names)])
 
     def _check_resumable(self, ckpt: dict[str, Any]) -> None:
         where = ckpt.get("path", "checkpoint")

@@ -81,6 +81,10 @@ class LidarDataset(ABC):
     def __len__(self) -> int:
         return len(self._items)
 
+    def sensors(self) -> tuple[str, ...]:
+        """Names of the sensors whose scans the dataset lists, known without reading any scan."""
+        return (self.default_sensor,) if self.default_sensor else ()
+
     def __getitem__(self, index: int) -> Sample:
         if not -len(self) <= index < len(self):
             raise IndexError(f"{self.name}: index {index} out of range for {len(self)} scans")

@@ -79,6 +79,11 @@ class KittiLayoutDataset(LidarDataset):
                     raise InputFileError(label, f"{self.name}: label file missing for scan {scan}")
                 self._items.append((seq, scan, label if label.is_file() else None))
 
+    def sensors(self) -> tuple[str, ...]:
+        """The sensors named by the sequences' sensor.yaml files (the default sensor where there is none)."""
+        names = (cfg["sensor"] if cfg else self.default_sensor for cfg in self._sensor_config.values())
+        return tuple(dict.fromkeys(n for n in names if n))
+
     def _read(self, item: object) -> tuple[Scan, str, str]:
         seq, scan_path, label_path = item  # type: ignore[misc]
         scan = read_scan(scan_path, "kitti", label_path, find_labels=False)
