@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 TORCH  ?= torch==2.13.0
 
-.PHONY: install demo test test-all bench pictures lint clean
+.PHONY: install demo test test-all bench pictures bundled-model lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -36,6 +36,19 @@ bench: install
 # The per-sensor pictures in docs/sensors (range image by label, bird's-eye view).
 pictures: install
 	$(PY) -m sphnet.data.simulate.pictures docs/sensors
+
+# Reproduces the bundled model from scratch (about 25 minutes on 2 CPU cores): simulated training and
+# validation data, training, the inference-only export into the package, and its evaluation table.
+SPHNET := $(VENV)/bin/sphnet
+bundled-model: install
+	$(SPHNET) simulate --sensor hdl64e,vlp16,os1_64 --scans 100 --seed 0 --out data/sim-train --quiet
+	$(SPHNET) simulate --sensor hdl64e,vlp16,os1_64 --scans 8 --seed 1000 --out data/sim-val --quiet
+	$(SPHNET) simulate --sensor pandora40,hdl32e,waymo_top --scans 8 --seed 2000 --out data/sim-unseen --quiet
+	$(SPHNET) simulate --sensor hdl64e --pitch-deg 12 --scans 8 --seed 3000 --out data/sim-tilted --quiet
+	$(SPHNET) train configs/small-sim.yaml --set threads=1 --out runs/small-sim
+	$(SPHNET) export runs/small-sim/best.pt src/sphnet/weights/sphnet_small_sim.pt
+	$(SPHNET) evaluate --model src/sphnet/weights/sphnet_small_sim.pt data/sim-val data/sim-unseen data/sim-tilted \
+		--dataset simulated --out docs/models/sphnet_small_sim --quiet
 
 lint: install
 	$(VENV)/bin/ruff check src tests benchmarks

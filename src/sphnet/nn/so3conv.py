@@ -54,13 +54,9 @@ import torch
 from torch import nn
 from torch.utils.checkpoint import checkpoint as _checkpoint
 
+from sphnet._cache import tensor_cache
 from sphnet.errors import ConfigError
-from sphnet.harmonics import so3_fft, so3_ifft, so3_num_coeffs, so3_offset, wigner_d_matrix
-
-try:  # all degrees in one recursion when sphnet.harmonics offers it (faster than one call per degree)
-    from sphnet.harmonics import wigner_d_matrices
-except ImportError:  # pragma: no cover - the contract only promises wigner_d_matrix
-    wigner_d_matrices = None
+from sphnet.harmonics import so3_fft, so3_ifft, so3_num_coeffs, so3_offset, wigner_d_matrices
 from sphnet.nn.kernel_grids import SO3KernelGrid
 
 __all__ = ["SO3Conv"]
@@ -95,9 +91,9 @@ def complex_dtype_of(dtype: torch.dtype) -> torch.dtype:
     raise TypeError(f"spherical convolutions need float32 or float64 inputs, got {dtype}")
 
 
-_TABLE_CACHE: dict[tuple, tuple[torch.Tensor, list[tuple[torch.Tensor, ...]]]] = {}
 
 
+@tensor_cache(maxsize=64)
 def _degree_tables(
     L: int, betas: tuple[float, ...], n_alpha: int, period: int
 ) -> tuple[torch.Tensor, list[tuple[torch.Tensor, ...]]]:
@@ -110,9 +106,6 @@ def _degree_tables(
         = d^l_{p n}(beta_j) with p = u n_alpha + q (0 where p > l or k > 2l); ``perm_q``, ``perm_row``
         `[(2l+1)(l+1)]` int64: residue q = p mod n_alpha and row (m+l) U + p // n_alpha of each (m, p).
     """
-    key = (L, betas, n_alpha, period)
-    if key in _TABLE_CACHE:
-        return _TABLE_CACHE[key]
     P = so3_num_coeffs(L)
     d_all = _wigner_d_all(L, torch.tensor(betas, dtype=torch.float64))
     signs, tables = [], []
@@ -142,20 +135,14 @@ def _degree_tables(
         perm_row = ((mg + l) * u_len + pg // n_alpha).reshape(-1)
         signs.append((1.0 - 2.0 * ((mg + pg) % 2)).reshape(-1).to(torch.float64))
         tables.append((idx, tab, perm_q, perm_row))
-    result = (torch.cat(signs) if signs else torch.zeros(0, dtype=torch.float64), tables)
-    _TABLE_CACHE[key] = result
-    return result
+    return (torch.cat(signs) if signs else torch.zeros(0, dtype=torch.float64), tables)
 
 
 def _wigner_d_all(L: int, betas: torch.Tensor) -> list[torch.Tensor]:
     """d^l(beta_j) for l < L: list of float64 `[n_beta, 2l+1, 2l+1]` indexed [j, m+l, n+l]."""
     if L == 0:
         return []
-    if wigner_d_matrices is not None:
-        return [
-            d.reshape(len(betas), 2 * l + 1, 2 * l + 1) for l, d in enumerate(wigner_d_matrices(L, betas))
-        ]
-    return [wigner_d_matrix(l, betas).reshape(len(betas), 2 * l + 1, 2 * l + 1) for l in range(L)]
+    return [d.reshape(len(betas), 2 * l + 1, 2 * l + 1) for l, d in enumerate(wigner_d_matrices(L, betas))]
 
 
 class SO3Conv(nn.Module):
