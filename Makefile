@@ -16,10 +16,10 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The main job (`sphnet demo`: simulate, segment with the bundled model, per-point mIoU) needs the bundled
-# weights, which are not trained yet; until they ship, `make demo` runs the transform demo.
+# The main job: simulate a seen sensor, an unseen one and a tilted mount, segment them with the bundled
+# model, print per-point mIoU, write PLY and PNG results to ./demo-out.
 demo: install
-	$(VENV)/bin/sphnet demo --transforms
+	$(VENV)/bin/sphnet demo --out demo-out
 
 test: install
 	$(PY) -m pytest -q -m "not slow"
