@@ -92,7 +92,7 @@ def inference_case(preset: str, scans: int) -> dict[str, float]:
         segmenter.segment_file(paths[0])  # warm-up: tables and plans
         rows = []
         for path in paths[1:]:
-            rows.append(segmenter.segment_file(path).timings.to_dict())
+            rows.append(segmenter.segment_file(path).prediction.timings.to_dict())
     best = {k: min(r[k] for r in rows) for k in rows[0]}
     best.update(preset=preset, bandwidth=model.config.input_bandwidth)
     return best

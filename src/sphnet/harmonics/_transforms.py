@@ -124,7 +124,9 @@ def _so3_analysis(x: torch.Tensor, l_max: int, weighted: bool = True, adjoint: b
     # neg[j, a - 1] holds order m = -a at beta_{2b-1-j}
     neg = X[:, 2 * b - L + 1:].flip(0, 1)
     products = X.new_empty(plan.block_start[-1] * 2 * R)
-    scratch = X.new_empty(L, 2 * b, 4, R, 2)  # [t, beta, slot, R, re/im]
+    # rows grow with k: row k's C and D (absent at t = k), row 0's D (absent at t = 0) and, at k = 0, B are
+    # read before anything is written there, so one zero fill keeps every absent slot zero
+    scratch = X.new_zeros(L, 2 * b, 4, R, 2)  # [t, beta, slot, R, re/im]
     for k in range(L):
         g = scratch[:k + 1]
         g[:, :, 0] = X[:, k, :k + 1].transpose(0, 1)  # A: (m, n) = (k, t)
@@ -132,14 +134,11 @@ def _so3_analysis(x: torch.Tensor, l_max: int, weighted: bool = True, adjoint: b
             g[:, :, 1] = neg[:, k - 1, :k + 1].transpose(0, 1)  # B: (-k, t)
             g[:k, :, 2] = X[:, :k, k].transpose(0, 1)  # C: (t, k)
             g[1:k, :, 3] = neg[:, :k - 1, k].transpose(0, 1)  # D: (-t, k)
-        else:
-            g[:, :, 1] = 0.0
-        g[k, :, 2:] = 0.0  # C and D do not exist at t = k, nor D at t = 0
-        g[0, :, 3] = 0.0
         s0, s1 = plan.block_start[k] * 2 * R, plan.block_start[k + 1] * 2 * R
         torch.bmm(table[k][:, :L - k, :], g.view(k + 1, 2 * b, 8 * R),
                   out=products[s0:s1].view(k + 1, L - k, 8 * R))
-    return torch.view_as_complex(products[target] * target_scale[:, None])  # [R, P]
+    c = products.index_select(0, target.view(-1)).view(target.shape)  # [R, P, 2]
+    return torch.view_as_complex(c * target_scale[:, None])
 
 
 def _so3_synthesis(c: torch.Tensor, b: int, adjoint: bool = False) -> torch.Tensor:
@@ -153,7 +152,7 @@ def _so3_synthesis(c: torch.Tensor, b: int, adjoint: bool = False) -> torch.Tens
     _, _, source, source_scale = _so3_gather(L, R, c.device, dtype, adjoint)
     table = so3_table(b, dtype, c.device)
     cr = F.pad(torch.view_as_real(c), (0, 0, 0, 1))  # [R, P+1, 2], a zero coefficient
-    g = cr.reshape(-1)[source] * source_scale  # product inputs `[Ntot, R, 2]`
+    g = cr.reshape(-1).index_select(0, source) * source_scale  # product inputs `[Ntot, R, 2]`
     X = g.new_zeros(2 * b, 2 * b, b + 1, R, 2)  # [beta, m bins, n bins, R, re/im]
     neg = g.new_zeros(2 * b, L - 1, L, R, 2)  # neg[j, a - 1]: order m = -a at beta_{2b-1-j}
     scratch = g.new_empty(L, 2 * b, 4, R, 2)  # [t, beta, slot, R, re/im]
