@@ -16,14 +16,7 @@ from sphnet.models import create_model
 from sphnet.projection import SphericalProjection
 from sphnet.training.checkpoint import save_checkpoint
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread() -> object:
-    """The tiny network is latency-bound: one thread avoids oversubscribing the shared 2-core machine."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_demo_prints_point_miou_per_case_and_writes_ply_png_and_metrics(

@@ -18,14 +18,7 @@ from sphnet.projection import SphericalProjection
 from sphnet.training.checkpoint import save_checkpoint
 from sphnet.weights import bundled_weights_path
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread() -> object:
-    """The tiny network is latency-bound: one thread avoids oversubscribing the shared 2-core machine."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _tiny_checkpoint(path: Path, **overrides: object) -> Path:

@@ -10,6 +10,8 @@ from sphnet.models import create_model, list_models
 from sphnet.models.baselines import count_parameters
 from sphnet.models.baselines._blocks import bilinear_upsampling_init_
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 # Smoke-test image size per model: the smallest that fits its strides with more than one pixel at the
 # bottleneck (SalsaNext's 2x2 dilated convolution needs two rows at H/16), kept small for 2 CPU cores.
 SMOKE_SIZE = {
@@ -44,15 +46,6 @@ def _range_image_batch(channels: int, height: int, width: int, seed: int = 0) ->
     x = torch.randn(2, channels, height, width, generator=gen)
     empty = torch.rand(2, 1, height, width, generator=gen) < 0.2
     return x.masked_fill(empty, 0.0)
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: the machine's two cores are shared, and small convolutions gain nothing."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def test_every_baseline_is_registered() -> None:
