@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import torch
 
 from sphnet.errors import ConfigError
+from sphnet.nn._checks import check_positive_ints
 
 __all__ = ["S2KernelGrid", "SO3KernelGrid", "s2_near_identity_grid", "so3_near_identity_grid"]
 
@@ -40,8 +41,7 @@ def _check_ring(betas: tuple[float, ...], n_alpha: int) -> None:
             raise ConfigError(f"kernel grid: every ring angle beta must lie in (0, pi), got {beta!r}")
     if len(set(betas)) != len(betas):
         raise ConfigError(f"kernel grid: ring angles must be distinct, got {betas!r}")
-    if isinstance(n_alpha, bool) or not isinstance(n_alpha, int) or n_alpha < 1:
-        raise ConfigError(f"kernel grid: n_alpha must be a positive int, got {n_alpha!r}")
+    check_positive_ints("kernel grid", n_alpha=n_alpha)
 
 
 @dataclass(frozen=True)
@@ -106,8 +106,7 @@ class SO3KernelGrid:
     def __post_init__(self) -> None:
         object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
         _check_ring(self.betas, self.n_alpha)
-        if isinstance(self.n_gamma, bool) or not isinstance(self.n_gamma, int) or self.n_gamma < 1:
-            raise ConfigError(f"kernel grid: n_gamma must be a positive int, got {self.n_gamma!r}")
+        check_positive_ints("kernel grid", n_gamma=self.n_gamma)
 
     @property
     def n_beta(self) -> int:
@@ -146,8 +145,7 @@ class SO3KernelGrid:
 
 def s2_near_identity_grid(max_beta: float = math.pi / 16, n_alpha: int = 8, n_beta: int = 1) -> S2KernelGrid:
     """Rings at beta = max_beta * k / n_beta (k = 1..n_beta), n_alpha points each (s2cnn's layout)."""
-    if isinstance(n_beta, bool) or not isinstance(n_beta, int) or n_beta < 1:
-        raise ConfigError(f"kernel grid: n_beta must be a positive int, got {n_beta!r}")
+    check_positive_ints("kernel grid", n_beta=n_beta)
     return S2KernelGrid(tuple(max_beta * k / n_beta for k in range(1, n_beta + 1)), n_alpha)
 
 
@@ -155,6 +153,5 @@ def so3_near_identity_grid(
     max_beta: float = math.pi / 16, n_alpha: int = 8, n_beta: int = 1, n_gamma: int = 8
 ) -> SO3KernelGrid:
     """Rings at beta = max_beta * k / n_beta with n_alpha tilt directions and n_gamma distinct twists."""
-    if isinstance(n_beta, bool) or not isinstance(n_beta, int) or n_beta < 1:
-        raise ConfigError(f"kernel grid: n_beta must be a positive int, got {n_beta!r}")
+    check_positive_ints("kernel grid", n_beta=n_beta)
     return SO3KernelGrid(tuple(max_beta * k / n_beta for k in range(1, n_beta + 1)), n_alpha, n_gamma)

@@ -23,6 +23,7 @@ from torch import nn
 
 from sphnet.errors import ConfigError
 from sphnet.harmonics import so3_fft, so3_ifft, so3_num_coeffs
+from sphnet.nn._checks import check_positive_ints
 
 __all__ = ["SO3Pool", "SO3Unpool", "so3_coefficients", "so3_resample"]
 
@@ -47,18 +48,12 @@ def so3_coefficients(x: torch.Tensor, degrees: int) -> torch.Tensor:
     return torch.nn.functional.pad(coeffs, (0, missing)) if missing > 0 else coeffs
 
 
-def _check(name: str, b_in: int, b_out: int) -> None:
-    for field, value in (("b_in", b_in), ("b_out", b_out)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ConfigError(f"{name}: {field} must be a positive int, got {value!r}")
-
-
 class SO3Pool(nn.Module):
     """Keep degrees l < b_out and resample on the SOFT grid of bandwidth b_out (b_out <= b_in)."""
 
     def __init__(self, b_in: int, b_out: int) -> None:
         super().__init__()
-        _check("SO3Pool", b_in, b_out)
+        check_positive_ints("SO3Pool", b_in=b_in, b_out=b_out)
         if b_out > b_in:
             raise ConfigError(f"SO3Pool: b_out must be <= b_in = {b_in}, got {b_out} (use SO3Unpool)")
         self.b_in, self.b_out = b_in, b_out
@@ -76,7 +71,7 @@ class SO3Unpool(nn.Module):
 
     def __init__(self, b_in: int, b_out: int) -> None:
         super().__init__()
-        _check("SO3Unpool", b_in, b_out)
+        check_positive_ints("SO3Unpool", b_in=b_in, b_out=b_out)
         if b_out < b_in:
             raise ConfigError(f"SO3Unpool: b_out must be >= b_in = {b_in}, got {b_out} (use SO3Pool)")
         self.b_in, self.b_out = b_in, b_out

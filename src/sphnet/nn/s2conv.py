@@ -41,6 +41,7 @@ from torch import nn
 
 from sphnet.errors import ConfigError
 from sphnet.harmonics import s2_fft, s2_num_coeffs, so3_ifft, so3_num_coeffs
+from sphnet.nn._checks import check_positive_ints
 from sphnet.nn.kernel_grids import S2KernelGrid
 from sphnet.nn.so3conv import _wigner_d_all, add_bias_to_coefficients, complex_dtype_of
 
@@ -74,14 +75,8 @@ class S2Conv(nn.Module):
         gain: float = 1.0,
     ) -> None:
         super().__init__()
-        for name, value in (
-            ("in_channels", in_channels),
-            ("out_channels", out_channels),
-            ("b_in", b_in),
-            ("b_out", b_out),
-        ):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"S2Conv: {name} must be a positive int, got {value!r}")
+        check_positive_ints("S2Conv", in_channels=in_channels, out_channels=out_channels, b_in=b_in,
+                            b_out=b_out)
         b_grid_out = b_out if b_grid_out is None else b_grid_out
         if isinstance(b_grid_out, bool) or not isinstance(b_grid_out, int) or b_grid_out < b_out:
             raise ConfigError(f"S2Conv: b_grid_out must be an int >= b_out = {b_out}, got {b_grid_out!r}")

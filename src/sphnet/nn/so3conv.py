@@ -57,17 +57,13 @@ from torch.utils.checkpoint import checkpoint as _checkpoint
 from sphnet._cache import tensor_cache
 from sphnet.errors import ConfigError
 from sphnet.harmonics import so3_fft, so3_ifft, so3_num_coeffs, so3_offset, wigner_d_matrices
+from sphnet.nn._checks import check_positive_ints
 from sphnet.nn.kernel_grids import SO3KernelGrid
 
 __all__ = ["SO3Conv"]
 
 # Elements of G (per sample) handled by one chunk of degrees; bounds the transient memory of step B.
 _CHUNK_ELEMENTS = 1 << 22
-
-
-def _check_bandwidth(name: str, b: int) -> None:
-    if isinstance(b, bool) or not isinstance(b, int) or b < 1:
-        raise ConfigError(f"{name} must be a positive int, got {b!r}")
 
 
 def add_bias_to_coefficients(coeffs: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
@@ -175,13 +171,9 @@ class SO3Conv(nn.Module):
         checkpoint: bool = False,
     ) -> None:
         super().__init__()
-        for name, value in (("in_channels", in_channels), ("out_channels", out_channels)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"SO3Conv: {name} must be a positive int, got {value!r}")
-        _check_bandwidth("SO3Conv: b_in", b_in)
-        _check_bandwidth("SO3Conv: b_out", b_out)
         b_grid_out = b_out if b_grid_out is None else b_grid_out
-        _check_bandwidth("SO3Conv: b_grid_out", b_grid_out)
+        check_positive_ints("SO3Conv", in_channels=in_channels, out_channels=out_channels, b_in=b_in,
+                            b_out=b_out, b_grid_out=b_grid_out)
         if b_grid_out < b_out:
             raise ConfigError(f"SO3Conv: b_grid_out must be >= b_out = {b_out}, got {b_grid_out}")
         if not isinstance(kernel_grid, SO3KernelGrid):
