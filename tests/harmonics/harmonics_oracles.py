@@ -6,8 +6,18 @@ import math
 
 import numpy as np
 import scipy.special as sp
+import torch
 
-TOL = {"float64": 1e-10, "float32": 1e-5}
+TOL = {"float64": 1e-10, "float32": 1e-5}  # relative round-trip tolerance per dtype
+DTYPES = [torch.float64, torch.float32]
+CDTYPE = {torch.float64: torch.complex128, torch.float32: torch.complex64}
+BANDWIDTHS = [1, 2, 3, 8, 16, 33]
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+def rel(a: torch.Tensor, b: torch.Tensor) -> float:
+    """Max-norm relative difference |a - b| / |b|."""
+    return float((a - b).abs().max() / b.abs().max())
 
 
 def explicit_wigner_d(l: int, m: int, n: int, beta: np.ndarray | float) -> np.ndarray:

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from harmonics_oracles import TOL, sph_harm, zyz_matrix
+from harmonics_oracles import BANDWIDTHS, CDTYPE, DEVICES, DTYPES, TOL, rel, sph_harm, zyz_matrix
 
 from sphnet.harmonics import (
     dh_grid,
@@ -17,20 +17,11 @@ from sphnet.harmonics import (
 )
 from sphnet.harmonics.reference import s2_fft_reference, s2_ifft_reference
 
-DTYPES = [torch.float64, torch.float32]
-CDTYPE = {torch.float64: torch.complex128, torch.float32: torch.complex64}
-BANDWIDTHS = [1, 2, 3, 8, 16, 33]
-DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-
 
 def random_coeffs(l_max, batch=(3,), dtype=torch.float64, device="cpu", seed=0):
     g = torch.Generator().manual_seed(seed)
     c = torch.randn(*batch, s2_num_coeffs(l_max), dtype=CDTYPE[dtype], generator=g)
     return s2_make_real(c).to(device)
-
-
-def rel(a, b):
-    return float((a - b).abs().max() / b.abs().max())
 
 
 def evaluate(c: torch.Tensor, beta: np.ndarray, alpha: np.ndarray) -> np.ndarray:

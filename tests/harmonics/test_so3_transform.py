@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from harmonics_oracles import TOL, wigner_D, zyz_angles, zyz_matrix
+from harmonics_oracles import BANDWIDTHS, CDTYPE, DEVICES, DTYPES, TOL, rel, wigner_D, zyz_angles, zyz_matrix
 
 from sphnet.harmonics import (
     so3_degree_block,
@@ -19,11 +19,6 @@ from sphnet.harmonics import (
 )
 from sphnet.harmonics.reference import so3_fft_reference, so3_ifft_reference
 
-DTYPES = [torch.float64, torch.float32]
-CDTYPE = {torch.float64: torch.complex128, torch.float32: torch.complex64}
-BANDWIDTHS = [1, 2, 3, 8, 16, 33]
-DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-
 
 def random_coeffs(l_max, batch=(3,), dtype=torch.float64, device="cpu", seed=0):
     g = torch.Generator().manual_seed(seed)
@@ -31,14 +26,11 @@ def random_coeffs(l_max, batch=(3,), dtype=torch.float64, device="cpu", seed=0):
     return so3_make_real(c).to(device)
 
 
-def rel(a, b):
-    return float((a - b).abs().max() / b.abs().max())
-
-
 def half_weights(l_max):
     """2 for stored n > 0 (they stand for -n as well), 1 for n = 0."""
-    return torch.cat([torch.where(torch.arange(l + 1) > 0, 2.0, 1.0).double().repeat(2 * l + 1)
-                      for l in range(l_max)])
+    return torch.cat(
+        [torch.where(torch.arange(l + 1) > 0, 2.0, 1.0).double().repeat(2 * l + 1) for l in range(l_max)]
+    )
 
 
 def evaluate(c: torch.Tensor, alpha, beta, gamma) -> np.ndarray:
@@ -134,8 +126,9 @@ def test_so3_rotation_of_the_input_equals_wigner_D_on_the_spectrum():
     for l in range(L):
         sl = slice(so3_offset(l), so3_offset(l + 1))
         w = half_weights(L)[sl]
-        assert float((w * c[sl].abs() ** 2).sum()) == pytest.approx(float((w * c_rot[sl].abs() ** 2).sum()),
-                                                                     rel=1e-10)
+        assert float((w * c[sl].abs() ** 2).sum()) == pytest.approx(
+            float((w * c_rot[sl].abs() ** 2).sum()), rel=1e-10
+        )
 
 
 @pytest.mark.parametrize("axis", [-2, -1])
@@ -143,8 +136,14 @@ def test_so3_roll_along_alpha_or_gamma_is_a_phase_shift(axis):
     b = 5
     x = so3_ifft(random_coeffs(b, (2,)), b)
     c, c_rolled = so3_fft(x), so3_fft(torch.roll(x, shifts=1, dims=axis))
-    order = torch.cat([(torch.arange(-l, l + 1)[:, None] if axis == -2 else torch.arange(l + 1)[None, :])
-                       .expand(2 * l + 1, l + 1).reshape(-1) for l in range(b)]).double()
+    order = torch.cat(
+        [
+            (torch.arange(-l, l + 1)[:, None] if axis == -2 else torch.arange(l + 1)[None, :])
+            .expand(2 * l + 1, l + 1)
+            .reshape(-1)
+            for l in range(b)
+        ]
+    ).double()
     phase = torch.exp(-1j * order * (2 * math.pi / (2 * b)))
     assert torch.allclose(c_rolled, c * phase, atol=1e-13)
 
