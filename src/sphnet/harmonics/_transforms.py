@@ -31,7 +31,6 @@ from sphnet.harmonics._layout import (
     s2_lmax,
     so3_degree_norms,
     so3_lmax,
-    so3_num_coeffs,
 )
 from sphnet.harmonics._tables import s2_table, so3_plan, so3_table
 
@@ -78,38 +77,32 @@ def _half_weights(l_max: int) -> torch.Tensor:
 
 
 @tensor_cache(maxsize=64)
-def _so3_gather(l_max: int, rows: int, device: torch.device, dtype: torch.dtype, adjoint: bool):
-    """Index maps between packed coefficients `[rows, P, 2]` and the product buffer `[Ntot, rows, 2]`.
+def _so3_gather(l_max: int, device: torch.device, dtype: torch.dtype, adjoint: bool):
+    """Row maps between packed coefficients and the product buffer, whose rows are `[Ntot, R, 2]`.
+
+    Every coefficient and every product input moves as one row of 2R numbers (all signals at once).
 
     Returns:
-        target: `[rows, P, 2]` position in the product buffer of every coefficient's (re, im).
-        target_scale: `[P]` sign * N_l (times omega_n for the adjoint of the inverse).
-        source: `[Ntot * rows * 2]` position in the zero-padded coefficients `[rows, P + 1, 2]` of every
-            product input (P = zero for missing slots).
-        source_scale: matching sign * N_l (divided by omega_n for the adjoint of the forward).
+        coeff_rows: `[P]` product row of every coefficient; coeff_scale: `[P]` sign * N_l (times omega_n for
+            the adjoint of the inverse).
+        product_rows: `[Ntot]` coefficient row feeding every product input (P = a zero row for missing
+            slots); product_scale: `[Ntot]` sign * N_l (divided by omega_n for the adjoint of the forward).
     """
     plan = so3_plan(l_max)
-    num_coeffs = so3_num_coeffs(l_max)
     norms = so3_degree_norms(l_max)
-    omega = _half_weights(l_max)
-    r = torch.arange(rows).view(1, rows, 1)
-    ri = torch.arange(2).view(1, 1, 2)
-
-    target = (2 * rows * plan.coeff_from_product[:, None, None] + 2 * r + ri).transpose(0, 1)
-    target_scale = plan.coeff_sign * norms * (omega if adjoint else 1.0)
-
-    source = plan.product_from_coeff[:, None, None] * 2 + r * (num_coeffs + 1) * 2 + ri
-    per_coeff = torch.cat([norms / (omega if adjoint else 1.0), torch.zeros(1, dtype=torch.float64)])
-    source_scale = (plan.product_sign * per_coeff[plan.product_from_coeff])[:, None, None].expand(-1, rows, 2)
-    return (target.contiguous().to(device), target_scale.to(device=device, dtype=dtype),
-            source.reshape(-1).to(device), source_scale.reshape(-1).to(device=device, dtype=dtype))
+    omega = _half_weights(l_max) if adjoint else torch.ones(1, dtype=torch.float64)
+    coeff_scale = plan.coeff_sign * norms * omega
+    per_coeff = torch.cat([norms / omega, torch.zeros(1, dtype=torch.float64)])
+    product_scale = plan.product_sign * per_coeff[plan.product_from_coeff]
+    return (plan.coeff_from_product.to(device), coeff_scale.to(device=device, dtype=dtype),
+            plan.product_from_coeff.to(device), product_scale.to(device=device, dtype=dtype))
 
 
 def _so3_analysis(x: torch.Tensor, l_max: int, weighted: bool = True, adjoint: bool = False) -> torch.Tensor:
     """c = sign N_l sum_j [w_j] d^l_mn(beta_j) X(beta_j, m, n) for `x` `[R, 2b, 2b, 2b]` (no autograd)."""
     R, b, L = x.shape[0], x.shape[-1] // 2, l_max
     plan = so3_plan(L)
-    target, target_scale, _, _ = _so3_gather(L, R, x.device, x.dtype, adjoint)
+    coeff_rows, coeff_scale, _, _ = _so3_gather(L, x.device, x.dtype, adjoint)
     table = so3_table(b, x.dtype, x.device)
     spectrum = torch.fft.rfft2(x).permute(1, 2, 3, 0)  # [beta, m bins, n bins, R]
     # one pass that moves the signals innermost (every (beta, m, n) becomes a run of 2R numbers) and applies
@@ -137,8 +130,8 @@ def _so3_analysis(x: torch.Tensor, l_max: int, weighted: bool = True, adjoint: b
         s0, s1 = plan.block_start[k] * 2 * R, plan.block_start[k + 1] * 2 * R
         torch.bmm(table[k][:, :L - k, :], g.view(k + 1, 2 * b, 8 * R),
                   out=products[s0:s1].view(k + 1, L - k, 8 * R))
-    c = products.index_select(0, target.view(-1)).view(target.shape)  # [R, P, 2]
-    return torch.view_as_complex(c * target_scale[:, None])
+    c = products.view(-1, R, 2).index_select(0, coeff_rows) * coeff_scale[:, None, None]  # [P, R, 2]
+    return torch.view_as_complex(c.transpose(0, 1).contiguous())  # [R, P]
 
 
 def _so3_synthesis(c: torch.Tensor, b: int, adjoint: bool = False) -> torch.Tensor:
@@ -149,10 +142,10 @@ def _so3_synthesis(c: torch.Tensor, b: int, adjoint: bool = False) -> torch.Tens
     R, L = c.shape[0], so3_lmax(c)
     dtype = c.real.dtype
     plan = so3_plan(L)
-    _, _, source, source_scale = _so3_gather(L, R, c.device, dtype, adjoint)
+    _, _, product_rows, product_scale = _so3_gather(L, c.device, dtype, adjoint)
     table = so3_table(b, dtype, c.device)
-    cr = F.pad(torch.view_as_real(c), (0, 0, 0, 1))  # [R, P+1, 2], a zero coefficient
-    g = cr.reshape(-1).index_select(0, source) * source_scale  # product inputs `[Ntot, R, 2]`
+    cr = F.pad(torch.view_as_real(c).transpose(0, 1), (0, 0, 0, 0, 0, 1))  # [P+1, R, 2], a zero row
+    g = (cr.index_select(0, product_rows) * product_scale[:, None, None]).view(-1)  # inputs `[Ntot, R, 2]`
     X = g.new_zeros(2 * b, 2 * b, b + 1, R, 2)  # [beta, m bins, n bins, R, re/im]
     neg = g.new_zeros(2 * b, L - 1, L, R, 2)  # neg[j, a - 1]: order m = -a at beta_{2b-1-j}
     scratch = g.new_empty(L, 2 * b, 4, R, 2)  # [t, beta, slot, R, re/im]
