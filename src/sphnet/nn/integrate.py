@@ -25,7 +25,7 @@ from torch import nn
 
 from sphnet._cache import tensor_cache
 from sphnet.errors import ConfigError
-from sphnet.harmonics import s2_ifft, so3_num_coeffs, so3_offset
+from sphnet.harmonics import s2_ifft, so3_lmax, so3_offset
 
 __all__ = ["GammaReduction", "SO3ToS2", "integrate_gamma", "integrate_gamma_coefficients"]
 
@@ -41,15 +41,6 @@ def integrate_gamma(x: torch.Tensor, reduction: GammaReduction = "mean") -> torc
     if reduction == "max":
         return x.amax(dim=-1)
     raise ConfigError(f"integrate_gamma: reduction must be 'mean' or 'max', got {reduction!r}")
-
-
-def _degrees_of(size: int) -> int:
-    degrees = 0
-    while so3_num_coeffs(degrees) < size:
-        degrees += 1
-    if so3_num_coeffs(degrees) != size:
-        raise ValueError(f"integrate_gamma_coefficients: {size} is not a whole number of SO(3) degrees")
-    return degrees
 
 
 @tensor_cache(maxsize=64)
@@ -69,7 +60,7 @@ def integrate_gamma_coefficients(coeffs: torch.Tensor, b: int) -> torch.Tensor:
     coeffs `[..., P(L)]` complex -> real `[..., 2b, 2b]` (b >= L); equals
     ``integrate_gamma(so3_ifft(coeffs, b))`` without the SO(3) synthesis.
     """
-    degrees = _degrees_of(coeffs.shape[-1])
+    degrees = so3_lmax(coeffs)
     index = _n0_index(degrees).to(coeffs.device)
     return s2_ifft(coeffs.index_select(-1, index) / math.sqrt(2 * math.pi), b)
 

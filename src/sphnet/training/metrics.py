@@ -111,14 +111,7 @@ class ConfusionMatrix:
         Entries with ``target == ignore_index`` are skipped; ``pred`` must be in ``0..C-1`` and the other
         targets too. Counting runs on the tensors' device; the matrix lives on the CPU.
         """
-        p = _as_label_tensor(pred, "pred")
-        t = _as_label_tensor(target, "target")
-        if p.shape != t.shape:
-            raise InputArrayError(
-                f"pred and target: expected the same shape, got {list(p.shape)} and {list(t.shape)}"
-            )
-        if p.device != t.device:
-            p = p.to(t.device)
+        p, t = _label_pair(pred, target)
         p = p.reshape(-1)
         t = t.reshape(-1)
         keep = t != self.ignore_index
@@ -229,15 +222,19 @@ class ConfusionMatrix:
         )
 
 
-def _paper_counts(pred: ArrayLike, target: ArrayLike, ignore_index: int) -> tuple[int, int]:
+def _label_pair(pred: ArrayLike, target: ArrayLike) -> tuple[torch.Tensor, torch.Tensor]:
+    """pred and target as label tensors of one shape, on the target's device."""
     p = _as_label_tensor(pred, "pred")
     t = _as_label_tensor(target, "target")
     if p.shape != t.shape:
         raise InputArrayError(
             f"pred and target: expected the same shape, got {list(p.shape)} and {list(t.shape)}"
         )
-    if p.device != t.device:
-        p = p.to(t.device)
+    return p.to(t.device), t
+
+
+def _paper_counts(pred: ArrayLike, target: ArrayLike, ignore_index: int) -> tuple[int, int]:
+    p, t = _label_pair(pred, target)
     # the original code: pred[gt <= 0] = 0, then trace / sum over every cell
     p = torch.where(t == ignore_index, torch.full_like(p, ignore_index), p)
     return int((p == t).sum()), t.numel()
