@@ -40,7 +40,8 @@ pictures: install
 # Reproduces the bundled model from scratch (about two hours on 2 CPU cores: two training processes of one
 # thread each): simulated training data of fixed sensors on straight and random mounts and of random sensors
 # on random mounts (urban and off-road), validation data of seen, unseen and tilted sensors, training, the
-# inference-only export into the package, its evaluation tables and its robustness report.
+# inference-only export into the package, its evaluation tables and its robustness report
+# (docs/models/sphnet_hr128_sim.md; `python -m benchmarks.robustness` sets it beside the other models).
 SPHNET := $(VENV)/bin/sphnet
 SIM := $(SPHNET) simulate --quiet --threads 1
 BUNDLED := src/sphnet/weights/sphnet_hr128_sim.pt
@@ -56,8 +57,8 @@ bundled-model: install
 	$(SPHNET) export runs/bundled/best.pt $(BUNDLED)
 	$(SPHNET) evaluate --model $(BUNDLED) data/sim-val data/sim-unseen data/sim-tilted \
 		--dataset simulated --out docs/models/sphnet_hr128_sim --quiet
-	$(SPHNET) robustness --model $(BUNDLED) data/sim-val --out docs/models/sphnet_hr128_sim/robustness \
-		--sweeps rotation,crop,tilt,beams,noise,dropout,fog,snow,crosstalk --quiet
+	$(SPHNET) robustness --model $(BUNDLED) data/sim-val --out docs/robustness/sphnet_hr128_sim/sim \
+		--threads 1 --quiet
 
 lint: install
 	$(VENV)/bin/ruff check src tests benchmarks

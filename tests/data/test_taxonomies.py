@@ -164,7 +164,7 @@ def test_checkpoints_keep_the_taxonomy_and_old_five_class_files_load(tmp_path: P
     from sphnet.models import create_model
     from sphnet.weights import bundled_weights_path
 
-    bundled = load_checkpoint(bundled_weights_path())  # an old file: {name, class_names}, no colours
+    bundled = load_checkpoint(bundled_weights_path("sphnet_small_sim"))  # an old file: no colours
     assert (
         set(bundled["taxonomy"]) == {"name", "class_names"} and taxonomy_from_checkpoint(bundled) is SPHNET5
     )
