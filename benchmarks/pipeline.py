@@ -6,7 +6,9 @@ Writes docs/benchmarks/pipeline.md and .json. Run: ``python -m benchmarks.pipeli
 Training: one optimiser step of SGD (the paper recipe) on weighted CE + Lovász-softmax, over grids of
 simulated HDL-64E scans, timed after one warm-up step; every preset runs in a fresh subprocess so that its
 peak resident memory (ru_maxrss) is its own. Inference: ``Segmenter.segment_file`` on simulated scans
-written to disk (untrained weights: the time does not depend on them), kNN refinement on.
+written to disk (untrained weights: the time does not depend on them), kNN refinement on; and the bundled
+models (``sphnet/weights``, their default decoders) on the same files with one torch thread, the CPU
+inference target of the bundled model (reading to labels <= 0.6 s per ~120k-point scan).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from sphnet.inference import Segmenter
 from sphnet.models import create_model
 from sphnet.projection import SphericalProjection
 from sphnet.training.losses import SegmentationLoss
+from sphnet.weights import available_weights
 
 PRESETS = {
     "sphnet_small": 4,
@@ -79,6 +82,13 @@ def train_case(preset: str, batch: int, steps: int) -> dict[str, float]:
     }
 
 
+def _segment_timings(segmenter: Segmenter, paths: list[Path]) -> dict[str, float]:
+    """Minimum over ``paths[1:]`` of each part of ``segment_file``'s time split (``paths[0]`` warms up)."""
+    segmenter.segment_file(paths[0])  # warm-up: tables and plans
+    rows = [segmenter.segment_file(path).prediction.timings.to_dict() for path in paths[1:]]
+    return {k: min(r[k] for r in rows) for k in rows[0]}
+
+
 def inference_case(preset: str, scans: int) -> dict[str, float]:
     model = create_model(preset).eval()
     projection = SphericalProjection(model.config.input_bandwidth)
@@ -87,15 +97,26 @@ def inference_case(preset: str, scans: int) -> dict[str, float]:
         save_checkpoint(
             ckpt, model={"name": preset, "kwargs": {}}, state_dict=model.state_dict(), projection=projection
         )
-        segmenter = Segmenter.from_checkpoint(ckpt)
-        paths = _scans(Path(tmp) / "data", scans + 1)
-        segmenter.segment_file(paths[0])  # warm-up: tables and plans
-        rows = []
-        for path in paths[1:]:
-            rows.append(segmenter.segment_file(path).prediction.timings.to_dict())
-    best = {k: min(r[k] for r in rows) for k in rows[0]}
+        best = _segment_timings(Segmenter.from_checkpoint(ckpt), _scans(Path(tmp) / "data", scans + 1))
     best.update(preset=preset, bandwidth=model.config.input_bandwidth)
     return best
+
+
+def bundled_inference(scans: int) -> list[dict[str, float | str]]:
+    """Every bundled model on simulated scans with one torch thread (restored afterwards)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = _scans(Path(tmp) / "data", scans + 1)
+            rows = []
+            for name in available_weights():
+                segmenter = Segmenter.from_checkpoint(name)
+                row = _segment_timings(segmenter, paths)
+                rows.append({**row, "model": name, "decoder": segmenter.decoder})
+    finally:
+        torch.set_num_threads(threads)
+    return rows
 
 
 def main() -> None:
@@ -103,6 +124,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--steps", type=int, default=2)
     parser.add_argument("--scans", type=int, default=3)
+    parser.add_argument("--inference-only", action="store_true", help="skip the training steps")
     parser.add_argument("--train-case", help=argparse.SUPPRESS)  # internal: one preset in a subprocess
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -111,7 +133,7 @@ def main() -> None:
         return
 
     training = []
-    for preset in PRESETS:
+    for preset in () if args.inference_only else PRESETS:
         out = subprocess.run(
             [
                 sys.executable,
@@ -132,7 +154,8 @@ def main() -> None:
         training.append(json.loads(out.stdout.strip().splitlines()[-1]))
         print(training[-1])
     inference = [inference_case(p, args.scans) for p in PRESETS]
-    for row in inference:
+    bundled = bundled_inference(args.scans)
+    for row in [*inference, *bundled]:
         print(row)
 
     info = machine_info()
@@ -166,10 +189,21 @@ def main() -> None:
         f"{r['network'] * 1e3:.0f} | {r['back_projection'] * 1e3:.0f} | {r['total'] * 1e3:.0f} |"
         for r in inference
     ]
+    md += [
+        "",
+        "## Bundled models, one torch thread (`Segmenter.segment_file`, default decoder; min over scans, ms)",
+        "",
+        "| model | decoder | reading | sampling | network | back-projection | total |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    md += [
+        f"| {r['model']} | {r['decoder']} | {r['reading'] * 1e3:.0f} | {r['sampling'] * 1e3:.0f} | "
+        f"{r['network'] * 1e3:.0f} | {r['back_projection'] * 1e3:.0f} | {r['total'] * 1e3:.0f} |"
+        for r in bundled
+    ]
     md.append("")
-    path = write_outputs(
-        "pipeline", "\n".join(md), {"machine": info, "training": training, "inference": inference}
-    )
+    data = {"machine": info, "training": training, "inference": inference, "bundled": bundled}
+    path = write_outputs("pipeline", "\n".join(md), data)
     print(f"wrote {path}")
 
 
