@@ -67,7 +67,7 @@ def test_beams_estimated_from_elevation_match_the_profile(sensor: str) -> None:
     profile = load_sensor(sensor)
     scan = scan_scene(generate_scene("urban", (11, 0)), profile)
     assert len(np.unique(scan.ring)) == profile.beams  # every beam returned points in this scene
-    beams = T.estimate_beams(scan.points)
+    beams = T.estimate_beams(scan.points)  # firing order (column by column): the elevation clustering
     assert beams.num_beams == profile.beams and beams.counts.sum() == len(scan.points)
     # one estimated beam per ring, numbered from the top
     order = np.argsort(-np.asarray(profile.elevation_deg))
@@ -81,6 +81,110 @@ def test_beams_estimated_from_elevation_match_the_profile(sensor: str) -> None:
     assert T.estimate_beams(half.points).num_beams == profile.beams // 2
     dropped = T.drop_beams(scan.points, None, None, np.random.default_rng(0), fraction=0.25)
     assert T.estimate_beams(dropped.points).num_beams == profile.beams - round(0.25 * profile.beams)
+
+
+def _laser_heights(elevation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Metres above the optical centre of each laser `[L]`, like an HDL-64E's two blocks: the upper half of
+    the elevations at 0.2 m, the lower half at 0.1 m, each laser within 5 mm of its block."""
+    upper = np.argsort(np.argsort(-elevation)) < elevation.size // 2
+    return np.where(upper, 0.2, 0.1) + rng.uniform(-0.005, 0.005, elevation.size)
+
+
+def _spinning_scan(spin: float = 1.0, top_first: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """An HDL-64E-like sweep in its native order, ring after ring, each ring one turn of azimuth (spin +1:
+    counter-clockwise) of 1000 columns cut at 0 deg like a KITTI scan. The lasers sit at their own heights
+    (:func:`_laser_heights`), so points at 3..40 m leave their cone by 0.1..3.8 deg and neighbouring rings
+    overlap in elevation. 10 % of the returns are missing (never a ring's first, at the cut); the second
+    return of every 8th ring lies just behind the cut (jitter at the seam, which must start no ring). Returns
+    points `[N, 3]` float32 and the ring of every point numbered from the top `[N]`."""
+    rng = np.random.default_rng(7)
+    elevation = np.radians(np.asarray(load_sensor("hdl64e").elevation_deg))
+    if not top_first:
+        elevation = elevation[::-1]
+    lasers, columns = elevation.size, 1000
+    jitter = rng.uniform(-0.4, 0.4, (lasers, columns))
+    jitter[:, 0] = 0.0
+    jitter[::8, 1] = -1.05  # column -0.05: behind the cut
+    azimuth = spin * np.radians(360.0 * (np.arange(columns) + jitter) / columns)
+    r = rng.uniform(3.0, 40.0, (lasers, columns))
+    keep = rng.random((lasers, columns)) >= 0.1
+    keep[:, 0] = keep[::8, 1] = True
+    e = elevation[:, None]
+    z = _laser_heights(elevation, rng)[:, None] + r * np.sin(e)
+    grid = np.stack([r * np.cos(e) * np.cos(azimuth), r * np.cos(e) * np.sin(azimuth), z], axis=-1)
+    from_top = np.argsort(np.argsort(-elevation))
+    ring = np.broadcast_to(from_top[:, None], keep.shape)
+    return grid[keep].astype(np.float32), ring[keep]
+
+
+@pytest.mark.parametrize(("spin", "top_first"), [(1.0, True), (-1.0, False)])
+def test_beams_follow_the_scan_order_where_rings_overlap_in_elevation(spin: float, top_first: bool) -> None:
+    points, ring = _spinning_scan(spin, top_first)
+    e = T.elevation_deg(points)
+    lowest = np.array([e[ring == b].min() for b in range(64)])
+    highest = np.array([e[ring == b].max() for b in range(64)])
+    assert np.all(highest[1:] > lowest[:-1])  # every ring reaches into the one above: no elevation gap
+    beams = T.estimate_beams(points)
+    assert np.array_equal(beams.beam, ring)  # every ring exactly, numbered from the top
+    assert np.array_equal(beams.counts, np.bincount(ring))
+    assert np.allclose(beams.elevation_deg, [np.median(e[ring == b]) for b in range(64)])
+    assert np.all(np.diff(beams.elevation_deg) < 0)
+    rows = np.arange(len(points))
+    for offset in (0, 1):
+        half = T.subsample_beams(points, rows, None, step=2, offset=offset)
+        assert np.array_equal(np.unique(ring[half.labels]), np.arange(offset, 64, 2))
+        assert np.array_equal(half.labels, np.flatnonzero(ring % 2 == offset))
+        assert T.estimate_beams(half.points).num_beams == 32  # still in scan order: 32 rings
+    quarter = T.subsample_beams(points, rows, None, step=4, offset=3)
+    assert np.array_equal(np.unique(ring[quarter.labels]), np.arange(3, 64, 4))
+    dropped = T.drop_beams(points, rows, None, np.random.default_rng(0), fraction=0.25)
+    assert len(np.unique(ring[dropped.labels])) == 64 - 16
+
+
+def test_beams_of_a_shuffled_scan_are_clustered_from_elevation() -> None:
+    points, _ = _spinning_scan()
+    rng = np.random.default_rng(1)
+    first, second = rng.permutation(len(points)), rng.permutation(len(points))
+    beams = T.estimate_beams(points[first])
+    # the clustering signature: beams sorted with the elevations, the same whatever the order
+    by_elevation = np.argsort(-T.elevation_deg(points[first]), kind="stable")
+    assert np.all(np.diff(beams.beam[by_elevation]) >= 0)
+    again = T.estimate_beams(points[second])
+    assert np.array_equal(beams.beam[np.argsort(first)], again.beam[np.argsort(second)])
+    assert beams.num_beams < 64 // 2  # the blurred rings merge
+    few = points[first[:300]]  # few enough for a believable number of restarts, of rings a few points long
+    few_beams = T.estimate_beams(few).beam[np.argsort(-T.elevation_deg(few), kind="stable")]
+    assert np.all(np.diff(few_beams) >= 0)
+    native = T.estimate_beams(points)
+    assert not np.all(np.diff(native.beam[np.argsort(-T.elevation_deg(points), kind="stable")]) >= 0)
+
+
+@pytest.mark.parametrize(("centre", "half_width"), [(0.0, 60.0), (180.0, 60.0), (-90.0, 30.0), (90.0, 135.0)])
+def test_beams_of_a_cropped_native_scan_are_its_rings(centre: float, half_width: float) -> None:
+    # a sector through the cut (0 deg) leaves every ring in two pieces, one at each end of its sweep
+    points, ring = _spinning_scan()
+    rows = np.arange(len(points))
+    crop = T.crop_sectors(points, rows, None, centre_deg=centre, half_width_deg=half_width)
+    beams = T.estimate_beams(crop.points)
+    assert np.array_equal(beams.beam, ring[crop.labels])
+
+
+@pytest.mark.parametrize("sensor", ["hdl64e", "vlp16"])
+def test_beams_of_a_simulated_scan_in_ring_order_with_laser_heights(sensor: str) -> None:
+    # the simulator writes firing order (column by column), which the clustering handles (test above);
+    # row by row and with every laser raised to its own height, only the scan order separates the rings
+    profile = load_sensor(sensor)
+    scan = scan_scene(generate_scene("urban", (11, 0)), profile)
+    from_top = np.argsort(np.argsort(-np.asarray(profile.elevation_deg)))[scan.ring]
+    rows = np.lexsort((scan.column, from_top))
+    points = scan.points[rows].copy()
+    points[:, 2] += _laser_heights(np.asarray(profile.elevation_deg), np.random.default_rng(3))[
+        scan.ring[rows]
+    ]
+    shuffled = np.random.default_rng(4).permutation(len(points))
+    assert T.estimate_beams(points[shuffled]).num_beams != profile.beams  # elevations no longer separate them
+    beams = T.estimate_beams(points)
+    assert np.array_equal(beams.beam, from_top[rows])
 
 
 def test_range_noise_moves_points_along_their_ray_with_the_stated_sigma() -> None:

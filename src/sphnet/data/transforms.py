@@ -52,8 +52,9 @@ __all__ = [
 ]
 
 BEAM_GAP_DEG = 0.1
-"""Degrees: :func:`estimate_beams` starts a new beam where sorted elevations jump by more than this. The
-closest neighbouring beams of the shipped profiles are 0.17 deg apart (waymo_top), most 0.3 deg or more."""
+"""Degrees: :func:`estimate_beams`, clustering elevations (a cloud not in scan order), starts a new beam
+where sorted elevations jump by more than this. The closest neighbouring beams of the shipped profiles are
+0.17 deg apart (waymo_top), most 0.3 deg or more."""
 
 MIN_RANGE_M = 0.01
 """Metres: range noise never moves a point closer than this (it cannot cross the sensor origin)."""
@@ -209,21 +210,46 @@ class BeamEstimate:
 
 
 def estimate_beams(points: Array, *, min_gap_deg: float = BEAM_GAP_DEG) -> BeamEstimate:
-    """Beams of a cloud without ring indices, by clustering elevations at their gaps.
+    """Beams of a cloud `[N, 3]` without ring indices: the rings of its scan order where the cloud is in a
+    spinning LiDAR's native ring-by-ring order, else its elevations clustered at their gaps.
 
-    Sort the elevations e (:func:`elevation_deg`) in descending order; a new beam starts wherever two
-    consecutive sorted values differ by more than ``min_gap_deg``. Every point of a spinning LiDAR lies
-    on its beam's cone (one elevation per beam), so this recovers the beams exactly when the spread of
-    elevations within a beam is below ``min_gap_deg`` and the gap between neighbouring beams above it:
-    simulated scans (the spread is float32 rounding, ~1e-5 deg) and sensors whose points share one
-    optical centre. It under-counts where rings blur into each other (a real HDL-64E's lasers sit at
-    different heights, so its near points leave their cone) and counts only beams that returned a point.
+    Scan order (a KITTI ``.bin`` scan holds one ring after the other, each one turn of the spin cut at
+    the same azimuth; range-image networks unfold it the same way). With azimuths a (:func:`azimuth_deg`),
+    the spin direction d = sign(median_i wrap(a_(i+1) - a_i)) and the sweep angle from the first point
+    s_i = (d (a_i - a_0)) mod 360 in [0, 360), W = max_i s_i, point i + 1 starts a new ring where
+    s_(i+1) < s_i - W / 2 (the sweep jumps back by more than half a turn, or by more than half the sector
+    a crop left) and the ring so far holds a point with 5 <= s <= W - 5 (it left the seam, so jitter at
+    the seam starts no ring). The R rings are accepted when 8 <= R <= 256, at least 3/4 of them hold
+    >= N / (4 R) points and cover at least half of the 1-degree bins of s the cloud occupies, and their
+    median elevations run monotonically in file order up to 0.1 deg; beam b is the ring of the (b+1)-th
+    highest median. Native scans cropped to azimuth sectors (:func:`crop_sectors` keeps the order) are
+    supported: each ring still restarts its sweep at the first point's azimuth, so a ring cut into two
+    pieces by the crop stays one ring; where the cloud leaves an empty sector of >= 10 deg that ends within
+    5 deg before a_0 (the first ring began a little inside the crop's edge), s is measured from that edge
+    instead. The seam is where the first point is: points that a later ring swept before a_0 at its start
+    (a laser's own azimuth offset, a first ring that starts late) count to the ring before.
+
+    Fallback, for shuffled or column-major clouds (the simulator writes firing order, column by column:
+    :mod:`sphnet.data.simulate.raycast`) and implausible rings: sort the elevations e (:func:`elevation_deg`)
+    in descending order; a new beam starts wherever two consecutive sorted values differ by more than
+    ``min_gap_deg``. This recovers the beams exactly when the spread of elevations within a beam is below
+    ``min_gap_deg`` and the gap between neighbouring beams above it: simulated scans (the spread is float32
+    rounding, ~1e-5 deg) and sensors whose points share one optical centre. It under-counts where rings
+    blur into each other (a real HDL-64E's lasers sit at different heights, so its near points leave their
+    cone). Either way only beams that returned a point are counted.
     """
     if not min_gap_deg > 0:
         raise InputArrayError(f"min_gap_deg: expected degrees > 0, got {min_gap_deg!r}")
-    e = elevation_deg(_cloud(points, None, None).points)
+    pts = _cloud(points, None, None).points
+    e = elevation_deg(pts)
     if e.size == 0:
         return BeamEstimate(np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
+    rings = _scan_order_rings(azimuth_deg(pts), e)
+    if rings is not None:
+        ring, medians = rings
+        order = np.argsort(-medians, kind="stable")
+        beam = np.argsort(order)[ring]  # the rank of each ring's median from the top
+        return BeamEstimate(beam, medians[order], np.bincount(beam).astype(np.int64))
     order = np.argsort(-e, kind="stable")
     sorted_e = e[order]
     sorted_beam = np.cumsum(np.concatenate([[True], sorted_e[:-1] - sorted_e[1:] > min_gap_deg])) - 1
@@ -232,6 +258,53 @@ def estimate_beams(points: Array, *, min_gap_deg: float = BEAM_GAP_DEG) -> BeamE
     counts = np.bincount(sorted_beam).astype(np.int64)
     medians = np.array([np.median(part) for part in np.split(sorted_e, np.cumsum(counts)[:-1])])
     return BeamEstimate(beam=beam, elevation_deg=medians, counts=counts)
+
+
+# scan-order rings (estimate_beams states the rule): the seam margin, the empty sector that marks a crop,
+# the plausible ring counts and the tolerance of their monotone elevations
+_SEAM_DEG = 5.0
+_CROP_GAP_DEG = 10.0
+_RING_COUNTS = (8, 256)
+_RING_ORDER_TOL_DEG = 0.1
+
+
+def _scan_order_rings(a: Array, e: Array) -> tuple[Array, Array] | None:
+    """Rings `[N]` int64 (0 = first in file order) and their median elevations `[R]` from the scan order of
+    azimuths ``a`` and elevations ``e`` `[N]` (:func:`estimate_beams`), or None where they are implausible."""
+    n = a.size
+    if n < 2:
+        return None
+    spin = 1.0 if np.median(_wrap(np.diff(a))) >= 0 else -1.0
+    s = np.mod(spin * (a - a[0]), 360.0)
+    swept = np.sort(s)  # swept[0] = 0, the first point
+    gaps = np.diff(np.append(swept, 360.0))  # the last gap closes the turn at the first point
+    widest = int(np.argmax(gaps))
+    if widest < n - 1 and gaps[widest] >= _CROP_GAP_DEG and swept[widest + 1] >= 360.0 - _SEAM_DEG:
+        s = np.mod(s - swept[widest + 1], 360.0)  # a crop: sweep from its edge, just before the first point
+    span = float(s.max())
+    jumps = np.flatnonzero(s[1:] < s[:-1] - span / 2) + 1
+    if jumps.size + 1 < _RING_COUNTS[0] or jumps.size > 4 * _RING_COUNTS[1]:
+        return None  # too few restarts to be rings, or so many that the order is random
+    left_seam = np.concatenate([[0], np.cumsum((s >= _SEAM_DEG) & (s <= span - _SEAM_DEG))])
+    starts = [0]
+    for i in jumps:
+        if left_seam[i] > left_seam[starts[-1]]:
+            starts.append(int(i))
+    num = len(starts)
+    if not _RING_COUNTS[0] <= num <= _RING_COUNTS[1]:
+        return None
+    counts = np.diff(np.append(starts, n))
+    ring = np.repeat(np.arange(num), counts)
+    bins = np.bincount(ring * 360 + np.minimum(s.astype(np.int64), 359), minlength=num * 360)
+    bins = bins.reshape(num, 360) > 0
+    full = (counts >= n / (4 * num)) & (bins.sum(axis=1) >= bins.any(axis=0).sum() / 2)
+    if full.sum() < 0.75 * num:
+        return None
+    medians = np.array([np.median(part) for part in np.split(e, starts[1:])])
+    steps = np.diff(medians)
+    if not (np.all(steps <= _RING_ORDER_TOL_DEG) or np.all(steps >= -_RING_ORDER_TOL_DEG)):
+        return None
+    return ring, medians
 
 
 def subsample_beams(

@@ -12,7 +12,7 @@ rotation   angle 0..180 deg every 30 about the sensor origin           roll Rx(a
 crop       half-width 180/90/60/45/30 deg of the one azimuth sector    one
            kept, centred forward (+x)
 tilt       the sensor physically pitched 0/5/12/25 deg (simulated)     the sensor
-beams      keep every 1st/2nd/4th beam (beams estimated from           one
+beams      keep every 1st/2nd/4th beam (rings of the scan order or     one
            elevation, :func:`sphnet.data.transforms.estimate_beams`)
 noise      Gaussian range noise sigma 0/0.02/0.05/0.1/0.2 m            one
 dropout    0/10/30/50/70 % of the points removed at random             one
