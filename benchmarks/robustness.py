@@ -1,0 +1,321 @@
+"""Robustness before and after: the robustness reports of several models side by side, against the targets.
+
+Writes docs/robustness.md (+ .json beside it) and docs/robustness/compare-<sweep>.png from the reports that
+``sphnet robustness`` wrote under docs/robustness/<model>/sim (simulated validation scans) and
+docs/robustness/<model>/real (real scans); it runs no network. Run: ``python -m benchmarks.robustness``.
+The commands that write the reports are :data:`COMMANDS` (printed in the document); a model whose folder is
+missing is left out of the tables.
+
+Targets (relative figures are ratios of point mIoU to the same model's clean figure on the same scans):
+azimuth crop +-45 deg >= 0.9 x and +-90 deg >= 0.95 x the full scan; a physically pitched sensor 12 deg
+>= 0.9 x and 25 deg >= 0.8 x the straight one; pure rotations within 1.5 points of the unrotated scans at
+every angle; real scans >= 45 % point mIoU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmarks._common import ROOT
+from sphnet._io import atomic_open
+
+FOLDER = ROOT / "docs" / "robustness"
+
+#: (folder name, what the model is, how it was made) in the order of the tables: before, after, bundled.
+MODELS: tuple[tuple[str, str], ...] = (
+    (
+        "sphnet_small_sim",
+        "before: the first bundled model (`sphnet_small`, bandwidth 32, `configs/small-sim.yaml`: fixed "
+        "sensors, straight mounts, z-rotations only)",
+    ),
+    (
+        "small_robust",
+        "after: the same preset, epochs and scans on the robust data and augmentations "
+        "(`configs/small-robust.yaml`; its 8 epochs took 69 min of wall time at the lowest priority beside "
+        "other jobs on the 2-core Intel Xeon machine, the first model's 21 min alone)",
+    ),
+    (
+        "sphnet_hr128_sim",
+        "the second bundled model (`sphnet_hr128`, bandwidth 128 with a point head, `configs/bundled.yaml`)",
+    ),
+)
+
+#: How each model's reports were written (MODEL: a checkpoint or bundled model name; REAL: real scans).
+COMMANDS = (
+    "sphnet robustness --model MODEL data/sim-val --out docs/robustness/NAME/sim --threads 1",
+    "sphnet robustness --model MODEL REAL --sweeps rotation,crop,beams,noise,dropout "
+    "--out docs/robustness/NAME/real --threads 1",
+    "python -m benchmarks.robustness",
+)
+
+#: What the tables show, in words (kept free of numbers, which live in the tables it precedes).
+READING = """\
+Reading:
+
+- The robust data and augmentations remove the view collapse at the first model's bandwidth: crops and
+  physically tilted mounts no longer break the small preset, and its rotation curves stay flat (its S2 and
+  SO(3) layers are rotation-equivariant, and the data now holds tilted sensors). With the first model's
+  budget spread over random sensors, mounts and the off-road scene, though, the small preset fits none of
+  them well: its full-scan figure barely moves and its real-scan figure falls, most on man-made and
+  ground. The data alone does not reach the real-scan target at bandwidth 32 and that budget.
+- Resolution, the point head and about five times the training time reach every crop, tilt and real-scan
+  target with the second bundled model, and its real-scan figure gains most where the first model failed
+  (vegetation and vehicles). Its one regression is rotation: its S2 grid layers are equivariant about z
+  only and it has seen roll and pitch up to 30 deg, so rolled or pitched scans beyond that lose most of
+  their accuracy, while the first model stays flat. Scans in arbitrary orientations need the first model
+  or training with `augmentation.rotation: so3`.
+- The weather-like corruptions (fog, snow) cost the first model almost everything and the second model a
+  part; beams, noise and dropout barely matter to either.
+"""
+COLOURS = ("tab:red", "tab:green", "tab:blue", "tab:purple")
+SIM_SWEEPS = ("rotation", "crop", "tilt", "beams", "noise", "dropout", "fog", "snow", "crosstalk")
+REAL_SWEEPS = ("rotation", "crop", "beams", "noise", "dropout")
+
+
+@dataclass(frozen=True)
+class Target:
+    """One target: ``sweep``'s point mIoU at ``level`` divided by its clean level's, at least ``ratio``."""
+
+    name: str
+    sweep: str
+    level: float
+    ratio: float
+
+
+RATIO_TARGETS = (
+    Target("azimuth crop +-45 deg / full scan", "crop", 45, 0.9),
+    Target("azimuth crop +-90 deg / full scan", "crop", 90, 0.95),
+    Target("HDL-64E pitched 12 deg / straight", "tilt", 12, 0.9),
+    Target("HDL-64E pitched 25 deg / straight", "tilt", 25, 0.8),
+)
+ROTATION_SPREAD_POINTS = 1.5
+REAL_MIOU = 0.45
+
+
+def _load(path: Path) -> dict[str, Any] | None:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _curve(report: dict[str, Any], sweep: str, line: str | None = None) -> dict[float, float | None]:
+    """level -> point mIoU (fraction) of one line of a sweep (its only line when ``line`` is None)."""
+    lines = report["sweeps"][sweep]["lines"]
+    rows = lines[line] if line is not None else next(iter(lines.values()))
+    return {float(r["level"]): r["point_miou"] for r in rows}
+
+
+def _clean(report: dict[str, Any], sweep: str) -> float | None:
+    return _curve(report, sweep)[float(report["sweeps"][sweep]["clean"])]
+
+
+def ratio(report: dict[str, Any] | None, target: Target) -> float | None:
+    """Point mIoU at the target's level over the clean level's, or None when either is missing."""
+    if report is None or target.sweep not in report["sweeps"]:
+        return None
+    value, clean = _curve(report, target.sweep).get(float(target.level)), _clean(report, target.sweep)
+    return None if value is None or not clean else value / clean
+
+
+def rotation_spread(report: dict[str, Any] | None) -> float | None:
+    """Largest |mIoU(angle) - mIoU(0)| in points over every rotation line and angle."""
+    if report is None or "rotation" not in report["sweeps"]:
+        return None
+    spread = 0.0
+    for line in report["sweeps"]["rotation"]["lines"]:
+        curve = _curve(report, "rotation", line)
+        base = curve[0.0]
+        spread = max(spread, *(abs(v - base) * 100.0 for v in curve.values() if v is not None and base))
+    return spread
+
+
+def _pct(x: float | None) -> str:
+    return "–" if x is None else f"{100.0 * x:.1f}"
+
+
+def _num(x: float | None, fmt: str = ".2f") -> str:
+    return "–" if x is None else format(x, fmt)
+
+
+def _met(x: float | None, ok: bool) -> str:
+    return "" if x is None else (" (met)" if ok else " (missed)")
+
+
+def _row(label: str, cells: list[str]) -> str:
+    return "| " + " | ".join([label, *cells]) + " |"
+
+
+def _plot(sweep: str, reports: dict[str, dict[str, Any]], path: Path) -> None:
+    """One PNG: point mIoU against severity, one colour per model, one line style per sweep line."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.0), dpi=110)
+    ax = fig.subplots()
+    styles = ("-", "--", ":", "-.")
+    first = next(iter(reports.values()))["sweeps"][sweep]
+    order = [n for n, _ in MODELS]
+    for name, report in reports.items():
+        colour = COLOURS[order.index(name) % len(COLOURS)]  # one colour per model in every plot
+        lines = report["sweeps"][sweep]["lines"]
+        for style, line in zip(styles, lines, strict=False):
+            levels = [r["level"] for r in lines[line]]
+            y = [math.nan if r["point_miou"] is None else 100.0 * r["point_miou"] for r in lines[line]]
+            label = name if len(lines) == 1 else f"{name} {line}"
+            ax.plot(levels, y, style, color=colour, marker="o", markersize=3, label=label)
+    levels = first["levels"]
+    if levels[0] > levels[-1]:
+        ax.invert_xaxis()  # severity grows to the right
+    ax.set_xticks(levels)
+    ax.set_xlabel(f"{first['parameter']} ({first['unit']})", fontsize=9)
+    ax.set_ylabel("point mIoU (%)", fontsize=9)
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelsize=8)
+    ax.legend(fontsize=7, ncol=2 if len(first["lines"]) > 1 else 1)
+    ax.set_title(f"{sweep}: simulated validation scans", fontsize=9)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    with atomic_open(path, "wb") as fh:
+        fh.write(buf.getvalue())
+
+
+def _sweep_table(sweep: str, reports: dict[str, dict[str, Any]]) -> list[str]:
+    """Rows = severities, columns = model (x line): point mIoU in percent."""
+    present = {n: r for n, r in reports.items() if sweep in r["sweeps"]}
+    if not present:
+        return []
+    first = next(iter(present.values()))["sweeps"][sweep]
+    columns = [(n, line) for n, r in present.items() for line in r["sweeps"][sweep]["lines"]]
+    several = len(first["lines"]) > 1
+    header = [f"{first['parameter']} ({first['unit']})"] + [
+        f"{n} {ln}" if several else n for n, ln in columns
+    ]
+    out = ["| " + " | ".join(header) + " |", "|---|" + "---:|" * len(columns)]
+    for level in first["levels"]:
+        row = [f"{level:g}"]
+        row += [_pct(_curve(present[n], sweep, ln).get(float(level))) for n, ln in columns]
+        out.append("| " + " | ".join(row) + " |")
+    return out
+
+
+def _class_table(reports: dict[str, dict[str, Any]], title: str) -> list[str]:
+    """Per-class point IoU of the clean scans (the crop sweep's full-scan group) per model."""
+    rows: list[str] = []
+    for name, report in reports.items():
+        group = report["report"]["groups"].get("crop/crop/180")
+        if group is None:
+            continue
+        iou = group["point"]["iou"]
+        if not rows:
+            rows = [_row(title, [*iou, "mIoU"]), "|---|" + "---:|" * (len(iou) + 1)]
+        rows.append(
+            f"| {name} | "
+            + " | ".join(_pct(v) for v in iou.values())
+            + f" | {_pct(group['point']['miou'])} |"
+        )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--folder", type=Path, default=FOLDER, help="where the models' report folders are")
+    args = parser.parse_args()
+    folder: Path = args.folder
+    sim = {n: r for n, _ in MODELS if (r := _load(folder / n / "sim" / "metrics.json")) is not None}
+    real = {n: r for n, _ in MODELS if (r := _load(folder / n / "real" / "metrics.json")) is not None}
+    if not sim and not real:
+        raise SystemExit(f"{folder}: no report of any model of MODELS; run the commands in {__file__} first")
+
+    summary: dict[str, dict[str, Any]] = {}
+    for name, _ in MODELS:
+        s, r = sim.get(name), real.get(name)
+        if s is None and r is None:
+            continue
+        summary[name] = {
+            "full_scan_sim": None if s is None else _clean(s, "crop"),
+            **{t.name: ratio(s, t) for t in RATIO_TARGETS},
+            "rotation_spread_points": rotation_spread(s),
+            "real": None if r is None else _clean(r, "crop"),
+            "real_crop_90": None if r is None else _curve(r, "crop").get(90.0),
+            "real_crop_45": None if r is None else _curve(r, "crop").get(45.0),
+        }
+
+    intro = (
+        "Written by `python -m benchmarks.robustness` from the reports of `sphnet robustness` in "
+        "`docs/robustness/<model>/sim` (the 24 simulated validation scans of `data/sim-val`: HDL-64E, "
+        "VLP-16, OS1-64, 8 each, `sphnet simulate --sensor hdl64e,vlp16,os1_64 --scans 8 --seed 1000`; the "
+        "tilt sweep simulates its HDL-64E scans itself) and `docs/robustness/<model>/real` (the three real "
+        "SemanticKITTI frames of the workplace's shared data, measured only: never trained or tuned on). "
+        "Per-point mIoU, SemanticKITTI convention (classes present), percent. Each report folder holds the "
+        "full tables, metrics.json and one plot per sweep."
+    )
+    lines = [
+        "# Robustness: before and after the robust training data",
+        "",
+        intro,
+        "",
+        "Models:",
+        "",
+        *[f"- `{n}`: {what}" for n, what in MODELS if n in summary],
+        "",
+        "Commands (MODEL: `sphnet_small_sim`, `runs/small-robust/best.pt`, `sphnet_hr128_sim`):",
+        "",
+        "```",
+        *COMMANDS,
+        "```",
+        "",
+        READING,
+        "## Targets",
+        "",
+        _row("target", [f"`{n}`" for n in summary]),
+        "|---|" + "---:|" * len(summary),
+        _row("full scan, simulated validation", [_pct(v["full_scan_sim"]) for v in summary.values()]),
+    ]
+    for t in RATIO_TARGETS:
+        cells = [_num(v[t.name]) + _met(v[t.name], (v[t.name] or 0) >= t.ratio) for v in summary.values()]
+        lines.append(_row(f"{t.name} >= {t.ratio:g} x", cells))
+    spreads = [v["rotation_spread_points"] for v in summary.values()]
+    cells = [_num(x, ".1f") + _met(x, (x or 0) <= ROTATION_SPREAD_POINTS) for x in spreads]
+    lines.append(_row(f"largest rotation change (points) <= {ROTATION_SPREAD_POINTS:g}", cells))
+    cells = [_pct(v["real"]) + _met(v["real"], (v["real"] or 0) >= REAL_MIOU) for v in summary.values()]
+    lines.append(_row(f"real SemanticKITTI frames >= {100 * REAL_MIOU:g} %", cells))
+    for key, label in (("real_crop_90", "+-90"), ("real_crop_45", "+-45")):
+        lines.append(_row(f"real frames cropped to {label} deg", [_pct(v[key]) for v in summary.values()]))
+    lines.append("")
+
+    if sim:
+        lines += ["## Sweeps on the simulated validation scans", ""]
+        for sweep in SIM_SWEEPS:
+            table = _sweep_table(sweep, sim)
+            if not table:
+                continue
+            png = folder / f"compare-{sweep}.png"
+            _plot(sweep, {n: r for n, r in sim.items() if sweep in r["sweeps"]}, png)
+            lines += [f"### {sweep}", "", f"![{sweep}](robustness/{png.name})", "", *table, ""]
+        lines += [*_class_table(sim, "simulated, per class"), ""]
+    if real:
+        lines += ["## Sweeps on the real SemanticKITTI frames", ""]
+        for sweep in REAL_SWEEPS:
+            table = _sweep_table(sweep, real)
+            if table:
+                lines += [f"### {sweep} (real)", "", *table, ""]
+        lines += [*_class_table(real, "real, per class"), ""]
+
+    md = folder.parent / "robustness.md"
+    with atomic_open(md, "w") as fh:
+        fh.write("\n".join(lines).rstrip() + "\n")
+    with atomic_open(folder.parent / "robustness.json", "w") as fh:
+        json.dump(summary, fh, indent=1)
+    print(f"wrote {md}")
+
+
+if __name__ == "__main__":
+    main()
