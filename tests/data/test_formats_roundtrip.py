@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from sphnet.data import formats as F
-from sphnet.data.formats import pcd, read_labels, read_scan
+from sphnet.data.formats import read_labels, read_scan
+from sphnet.errors import OptionalDependencyError
 
 
 def _cloud(n: int = 200, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -249,7 +250,11 @@ def test_writes_are_atomic_no_temporary_files_left(tmp_path: Path) -> None:
 def test_lzf_decoder_handles_literal_runs_and_overlapping_back_references() -> None:
     # "abc" literal, then a back-reference of length 9 at distance 3 (overlapping): "abcabcabcabc"
     stream = bytes([2]) + b"abc" + bytes([(7 << 5) | 0, 9 - 2 - 7, 2])
-    assert pcd._lzf_decompress_py(stream, 12) == b"abcabcabcabc"
+    assert F.lzf_decompress(stream, 12) == b"abcabcabcabc"
+    with pytest.raises(ValueError, match="13 bytes"):
+        F.lzf_decompress(stream, 13)  # a stream shorter than the size it should have
+    with pytest.raises(ValueError):
+        F.lzf_decompress(stream, 11)  # one that does not fit
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -257,17 +262,10 @@ def test_lzf_decoder_handles_literal_runs_and_overlapping_back_references() -> N
     st.binary(min_size=1, max_size=3000)
     | st.lists(st.sampled_from([b"ab", b"xyz", b"\0" * 7]), min_size=1, max_size=400).map(b"".join)
 )
-def test_lzf_pure_python_compress_decompress_is_identity(data: bytes) -> None:
-    comp = pcd._lzf_compress_py(data)
-    assert pcd._lzf_decompress_py(comp, len(data)) == data
-
-
-def test_lzf_pure_python_agrees_with_c_module_both_ways() -> None:
-    lzf = pytest.importorskip("lzf")
-    rng = np.random.default_rng(3)
-    data = rng.integers(0, 5, 20000).astype(np.uint8).tobytes() + bytes(5000)
-    assert pcd._lzf_decompress_py(lzf.compress(data), len(data)) == data
-    assert lzf.decompress(pcd._lzf_compress_py(data), len(data)) == data
+def test_lzf_compress_decompress_is_identity(data: bytes) -> None:
+    comp = F.lzf_compress(data)
+    assert len(comp) <= len(data) + len(data) // 32 + 1  # incompressible data grows by its literal runs
+    assert F.lzf_decompress(comp, len(data)) == data
 
 
 # ---- property-based round trips
@@ -299,11 +297,14 @@ def test_random_clouds_round_trip_through_pcd_and_kitti(
     np.testing.assert_array_equal(read_scan(tmp_path / "k.bin").points, points)
 
 
-def test_pcd_binary_compressed_round_trip_without_the_c_lzf_module(
+def test_pcd_binary_compressed_without_the_lzf_module_names_the_file_and_the_package(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import builtins
 
+    points, intensity, labels = _cloud(500)
+    F.write_pcd(tmp_path / "a.pcd", points, {"intensity": intensity}, labels=labels, data="binary_compressed")
+    F.write_pcd(tmp_path / "b.pcd", points, data="binary")
     real_import = builtins.__import__
 
     def no_lzf(name: str, *args: object, **kwargs: object) -> object:
@@ -312,11 +313,12 @@ def test_pcd_binary_compressed_round_trip_without_the_c_lzf_module(
         return real_import(name, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "__import__", no_lzf)
-    points, intensity, labels = _cloud(500)
-    F.write_pcd(tmp_path / "a.pcd", points, {"intensity": intensity}, labels=labels, data="binary_compressed")
-    scan = read_scan(tmp_path / "a.pcd")
-    np.testing.assert_array_equal(scan.points, points)
-    np.testing.assert_array_equal(scan.labels, labels)
+    with pytest.raises(OptionalDependencyError, match=r"a\.pcd \(PCD binary_compressed\).*python-neo-lzf"):
+        read_scan(tmp_path / "a.pcd")
+    with pytest.raises(OptionalDependencyError, match=r"c\.pcd.*python-neo-lzf"):
+        F.write_pcd(tmp_path / "c.pcd", points, data="binary_compressed")
+    assert not (tmp_path / "c.pcd").exists()
+    np.testing.assert_array_equal(read_scan(tmp_path / "b.pcd").points, points)  # other bodies need no lzf
 
 
 def test_far_float64_cloud_is_shifted_by_a_recorded_origin_not_refused(tmp_path: Path) -> None:

@@ -1,4 +1,5 @@
-"""PCD v0.7 point clouds (Point Cloud Library), with the LZF codec of ``DATA binary_compressed``.
+"""PCD v0.7 point clouds (Point Cloud Library), with the LZF codec of ``DATA binary_compressed``
+(the C module of python-neo-lzf, a dependency of sphnet).
 
 Header lines ``FIELDS / SIZE / TYPE / COUNT / WIDTH / HEIGHT / POINTS / DATA``, then the body: ``ascii``
 (one row per point), ``binary`` (packed little-endian records) or ``binary_compressed`` (uint32 compressed
@@ -14,7 +15,7 @@ import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from sphnet.data.formats._common import (
     read_bytes,
     split_fields,
 )
-from sphnet.errors import ConfigError, InputArrayError, InputFileError
+from sphnet.errors import ConfigError, InputArrayError, InputFileError, OptionalDependencyError
 
 __all__ = ["PCD_DATA", "lzf_compress", "lzf_decompress", "read_pcd", "write_pcd"]
 
@@ -154,7 +155,11 @@ def read_pcd(path: Path) -> DecodedScan:
                 path, f"PCD uncompressed size {usize} != POINTS {n} x point size ({expected})"
             )
         try:
-            flat = lzf_decompress(body[8 : 8 + csize], usize)
+            flat = lzf_decompress(
+                body[8 : 8 + csize], usize, feature=f"reading {path} (PCD binary_compressed)"
+            )
+        except OptionalDependencyError:  # a ValueError too, but not the file's fault
+            raise
         except ValueError as err:
             raise InputFileError(path, f"PCD binary_compressed body is corrupt: {err}") from err
         off = 0
@@ -187,128 +192,47 @@ def read_pcd(path: Path) -> DecodedScan:
     return split_fields(path, arrays, "PCD", {"pcd_data": h.data})
 
 
-# ---- LZF (the compression of PCD binary_compressed)
+# ---- LZF (the compression of PCD binary_compressed), by the C module ``lzf`` of python-neo-lzf
 
 
-def lzf_decompress(data: bytes, size: int) -> bytes:
+def _lzf(feature: str) -> Any:
+    """The module ``lzf``; OptionalDependencyError naming ``feature`` when it is not installed."""
+    try:
+        import lzf  # type: ignore[import-not-found]
+    except ImportError as err:
+        raise OptionalDependencyError("python-neo-lzf", "pcd", feature) from err
+    return lzf
+
+
+def lzf_decompress(data: bytes, size: int, *, feature: str = "LZF decompression") -> bytes:
     """Decompress LZF ``data`` into exactly ``size`` bytes.
-
-    Uses the C module ``lzf`` (package python-neo-lzf) when installed, else a pure-Python decoder of the
-    same format: a control byte ``c < 32`` starts a literal run of ``c + 1`` bytes; otherwise
-    ``length = c >> 5`` (7 means "add the next byte"), ``offset = ((c & 31) << 8) + next byte``, and
-    ``length + 2`` bytes are copied from ``offset + 1`` bytes back in the output (runs may overlap).
 
     Raises:
         ValueError: corrupt stream or a size that does not match.
+        OptionalDependencyError: python-neo-lzf is not installed (``feature`` says what needed it).
     """
     if size == 0:
         return b""
-    try:
-        import lzf  # type: ignore[import-not-found]
-    except ImportError:
-        return _lzf_decompress_py(data, size)
-    out = lzf.decompress(data, size)
+    out = _lzf(feature).decompress(data, size)  # None when the output does not fit in size bytes
     if out is None or len(out) != size:
         raise ValueError(f"LZF stream does not decompress to {size} bytes")
     return out
 
 
-def _lzf_decompress_py(data: bytes, size: int) -> bytes:
-    out = bytearray(size)
-    ip = op = 0
-    n = len(data)
-    while ip < n:
-        ctrl = data[ip]
-        ip += 1
-        if ctrl < 32:
-            run = ctrl + 1
-            if ip + run > n or op + run > size:
-                raise ValueError("LZF literal run overruns the input or the output")
-            out[op : op + run] = data[ip : ip + run]
-            ip += run
-            op += run
-            continue
-        length = ctrl >> 5
-        if length == 7:
-            if ip >= n:
-                raise ValueError("LZF stream ends inside a back-reference")
-            length += data[ip]
-            ip += 1
-        if ip >= n:
-            raise ValueError("LZF stream ends inside a back-reference")
-        ref = op - ((ctrl & 0x1F) << 8) - data[ip] - 1
-        ip += 1
-        length += 2
-        if ref < 0 or op + length > size:
-            raise ValueError("LZF back-reference points before the start or past the end of the output")
-        dist = op - ref
-        if dist >= length:
-            out[op : op + length] = out[ref : ref + length]
-        else:  # overlapping copy repeats the last `dist` bytes
-            chunk = bytes(out[ref:op])
-            out[op : op + length] = (chunk * (length // dist + 1))[:length]
-        op += length
-    if op != size:
-        raise ValueError(f"LZF stream decompresses to {op} bytes, expected {size}")
-    return bytes(out)
+def lzf_compress(data: bytes, *, feature: str = "LZF compression") -> bytes:
+    """Compress ``data`` with LZF; the output always decodes with :func:`lzf_decompress`.
 
+    Data that does not compress comes out slightly longer (one control byte per 32 literal bytes).
 
-def lzf_compress(data: bytes) -> bytes:
-    """Compress ``data`` with LZF (C module ``lzf`` when installed, else a greedy pure-Python encoder).
-
-    The output always decodes with :func:`lzf_decompress`; it may be slightly longer than ``data`` when
-    the input does not compress.
+    Raises:
+        OptionalDependencyError: python-neo-lzf is not installed (``feature`` says what needed it).
     """
     if not data:
         return b""
-    try:
-        import lzf  # type: ignore[import-not-found]
-    except ImportError:
-        return _lzf_compress_py(data)
-    out = lzf.compress(data, len(data) + len(data) // 16 + 64)
-    return out if out is not None else _lzf_compress_py(data)
-
-
-def _lzf_compress_py(data: bytes) -> bytes:
-    out = bytearray()
-    lit = bytearray()
-    table: dict[bytes, int] = {}
-    n = len(data)
-    i = 0
-
-    def flush() -> None:
-        if lit:
-            out.append(len(lit) - 1)
-            out.extend(lit)
-            lit.clear()
-
-    while i < n:
-        if i + 3 <= n:
-            key = data[i : i + 3]
-            ref = table.get(key)
-            table[key] = i
-            if ref is not None and i - ref - 1 < 8192:
-                length = 3
-                limit = min(264, n - i)
-                while length < limit and data[ref + length] == data[i + length]:
-                    length += 1
-                flush()
-                off = i - ref - 1
-                code = length - 2
-                if code < 7:
-                    out.append((code << 5) | (off >> 8))
-                else:
-                    out.append((7 << 5) | (off >> 8))
-                    out.append(code - 7)
-                out.append(off & 0xFF)
-                i += length
-                continue
-        lit.append(data[i])
-        i += 1
-        if len(lit) == 32:
-            flush()
-    flush()
-    return bytes(out)
+    out = _lzf(feature).compress(data, len(data) + len(data) // 16 + 64)  # room for the worst case
+    if out is None:  # liblzf's bound is len + len / 32 + 1: never reached
+        raise RuntimeError(f"LZF could not compress {len(data)} bytes into {len(data) * 17 // 16 + 64}")
+    return out
 
 
 # numpy dtype (without byte order) -> PCD (TYPE, SIZE): the inverse of _PCD_TYPES
@@ -392,7 +316,7 @@ def write_pcd(
         buf.write(rec.tobytes())
     elif data == "binary_compressed":
         raw = b"".join(np.ascontiguousarray(v).tobytes() for _, v in cols)
-        comp = lzf_compress(raw)
+        comp = lzf_compress(raw, feature=f"writing {path} (PCD binary_compressed)")
         buf.write(struct.pack("<II", len(comp), len(raw)))
         buf.write(comp)
     else:  # ascii
