@@ -38,6 +38,10 @@ c_10 = 1, at index 1 * 2 / 2 + 0 = 1:
 >>> [round(abs(v), 12) for v in c.tolist()]
 [0.0, 1.0, 0.0]
 
+``s2_fft_real``, ``s2_ifft_real``, ``so3_fft_real`` and ``so3_ifft_real`` are the same transforms in real
+arithmetic (dense matrix products, coefficients as real pairs `[..., P, 2]` = ``torch.view_as_real``), for
+graphs without complex tensors or FFT (ONNX export); they cost more and are not used in training.
+
 Transforms are plain torch (FFT, batched matmul, gather), float32 or float64, CPU or CUDA, with exact
 gradients (the SO(3) ones through hand-written adjoints, checked by gradcheck). Wigner-d tables come from a
 stable three-term recursion in float64 and are cached in memory per (bandwidth, dtype, device); nothing is
@@ -59,6 +63,7 @@ from sphnet.harmonics._layout import (
     so3_offset,
     so3_resize,
 )
+from sphnet.harmonics._real import s2_fft_real, s2_ifft_real, so3_fft_real, so3_ifft_real
 from sphnet.harmonics._rotation import s2_rotate_coeffs, so3_rotate_coeffs
 from sphnet.harmonics._transforms import s2_fft, s2_ifft, so3_fft, so3_ifft
 from sphnet.harmonics._wigner import wigner_D_matrices, wigner_d_matrices, wigner_D_matrix, wigner_d_matrix
@@ -69,7 +74,9 @@ __all__ = [
     "dh_weights",
     "s2_degree_block",
     "s2_fft",
+    "s2_fft_real",
     "s2_ifft",
+    "s2_ifft_real",
     "s2_lmax",
     "s2_make_real",
     "s2_num_coeffs",
@@ -77,8 +84,10 @@ __all__ = [
     "s2_rotate_coeffs",
     "so3_degree_block",
     "so3_fft",
+    "so3_fft_real",
     "so3_grid",
     "so3_ifft",
+    "so3_ifft_real",
     "so3_lmax",
     "so3_make_real",
     "so3_num_coeffs",

@@ -42,12 +42,13 @@ def _grid_bandwidth(x: torch.Tensor, ndim: int, name: str) -> int:
     if x.is_complex() or not x.is_floating_point():
         raise InputArrayError(f"{name}: expected a real floating-point signal, got dtype {x.dtype}")
     axes = "[..., beta, alpha, gamma]" if ndim == 3 else "[..., beta, alpha]"
-    if x.dim() < ndim or len(set(x.shape[-ndim:])) != 1 or x.shape[-1] % 2:
+    # comparisons rather than a set of the sizes: under torch.jit.trace the sizes are tensors
+    if x.dim() < ndim or any(s != x.shape[-1] for s in x.shape[-ndim:]) or x.shape[-1] % 2:
         raise InputArrayError(
             f"{name}: expected a signal {axes} with every grid axis of equal even size 2b, "
             f"got shape {tuple(x.shape)}"
         )
-    return x.shape[-1] // 2
+    return int(x.shape[-1]) // 2  # a Python int for the table caches, also under torch.jit.trace
 
 
 def _check_lmax(l_max: int | None, b: int, name: str) -> int:

@@ -49,7 +49,7 @@ from torch import nn
 
 from sphnet._checks import check_positive_ints, check_probability
 from sphnet.errors import ConfigError, InputArrayError
-from sphnet.harmonics import so3_fft, so3_resize
+from sphnet.harmonics import so3_resize
 from sphnet.models._registry import register_model
 from sphnet.nn import (
     GammaReduction,
@@ -62,6 +62,7 @@ from sphnet.nn import (
     s2_near_identity_grid,
     so3_near_identity_grid,
 )
+from sphnet.nn._arithmetic import so3_analysis
 from sphnet.projection import InputSpec
 
 __all__ = ["SphNet", "SphNetConfig", "sphnet_paper", "sphnet_small", "sphnet_tiny"]
@@ -201,8 +202,14 @@ def _resampler(b_in: int, b_out: int) -> nn.Module:
 
 
 def _spectrum(x: torch.Tensor, degrees: int) -> torch.Tensor:
-    """x `[..., 2b, 2b, 2b]` -> complex `[..., P(degrees)]`, the spectrum of SO3Resample(b, degrees)(x)."""
-    return so3_resize(so3_fft(x, l_max=min(x.shape[-1] // 2, degrees)), degrees)
+    """x `[..., 2b, 2b, 2b]` -> complex `[..., P(degrees)]`, the spectrum of SO3Resample(b, degrees)(x).
+
+    In real arithmetic (:func:`sphnet.nn.real_arithmetic`) real pairs `[..., P(degrees), 2]`.
+    """
+    c = so3_analysis(x, l_max=min(x.shape[-1] // 2, degrees))
+    if c.is_complex():
+        return so3_resize(c, degrees)
+    return so3_resize(c.transpose(-1, -2), degrees).transpose(-1, -2)
 
 
 class SphNet(nn.Module):

@@ -8,6 +8,9 @@
 - :class:`S2ZonalConv` (isotropic, exactly equivariant) and :class:`S2GridConv` (local, z-roll equivariant):
   S2 -> S2 layers cheap enough for the input bandwidth of a 64-beam scan.
 - :class:`PointHead`: logits per point from cell features and the point's place among its 4 cells.
+- :func:`real_arithmetic`: a context in which every spectral layer runs in real arithmetic (matrix products
+  instead of complex tensors and ``torch.fft``), the same function to rounding, for exporters (ONNX,
+  TorchScript tracing); outside it the layers use the fast complex transforms.
 - :mod:`sphnet.nn.testing`: equivariance checks of layers and models (exact alpha rolls, spectral
   rotations of band-limited signals, relative errors and argmax agreement).
 
@@ -15,6 +18,7 @@ Grids are the SOFT grids of :mod:`sphnet.harmonics` (beta_j = pi (2j+1) / 4b, al
 ZYZ Euler angles, g = Rz(alpha) Ry(beta) Rz(gamma)).
 """
 
+from sphnet.nn._arithmetic import real_arithmetic, real_arithmetic_enabled
 from sphnet.nn.integrate import GammaReduction, SO3ToS2, integrate_gamma, integrate_gamma_coefficients
 from sphnet.nn.kernel_grids import S2KernelGrid, SO3KernelGrid, s2_near_identity_grid, so3_near_identity_grid
 from sphnet.nn.point_head import PointHead, PointQueries
@@ -38,6 +42,8 @@ __all__ = [
     "integrate_gamma",
     "integrate_gamma_coefficients",
     "pad_sphere",
+    "real_arithmetic",
+    "real_arithmetic_enabled",
     "s2_near_identity_grid",
     "so3_near_identity_grid",
     "so3_resample",

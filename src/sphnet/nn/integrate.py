@@ -25,7 +25,8 @@ from torch import nn
 
 from sphnet._cache import tensor_cache
 from sphnet.errors import ConfigError, InputArrayError
-from sphnet.harmonics import s2_ifft, so3_lmax, so3_offset
+from sphnet.harmonics import so3_lmax, so3_offset
+from sphnet.nn._arithmetic import s2_synthesis
 
 __all__ = ["GammaReduction", "SO3ToS2", "integrate_gamma", "integrate_gamma_coefficients"]
 
@@ -57,12 +58,12 @@ def integrate_gamma_coefficients(coeffs: torch.Tensor, b: int) -> torch.Tensor:
     (1/2pi) int f(alpha, beta, gamma) d gamma = sum_l N_l sum_m c^l_{m0} D^l_{m0}(alpha, beta, 0)
     = sum_l sum_m (c^l_{m0} / sqrt(2 pi)) Y_lm(beta, alpha), since N_l sqrt(4 pi / (2l+1)) = 1 / sqrt(2 pi).
 
-    coeffs `[..., P(L)]` complex -> real `[..., 2b, 2b]` (b >= L); equals
+    coeffs `[..., P(L)]` complex (or real pairs `[..., P(L), 2]`) -> real `[..., 2b, 2b]` (b >= L); equals
     ``integrate_gamma(so3_ifft(coeffs, b))`` without the SO(3) synthesis.
     """
-    degrees = so3_lmax(coeffs)
-    index = _n0_index(degrees).to(coeffs.device)
-    return s2_ifft(coeffs.index_select(-1, index) / math.sqrt(2 * math.pi), b)
+    axis = -1 if coeffs.is_complex() else -2  # pairs: the coefficient axis is the second last
+    index = _n0_index(so3_lmax(coeffs.select(-1, 0) if axis == -2 else coeffs)).to(coeffs.device)
+    return s2_synthesis(coeffs.index_select(axis, index) / math.sqrt(2 * math.pi), b)
 
 
 class SO3ToS2(nn.Module):

@@ -108,7 +108,8 @@ class PointHead(nn.Module):
         # index_select on contiguous rows: several times faster than advanced indexing on the CPU
         f = features.permute(0, 2, 3, 1).reshape(batch * height * width, -1).index_select(0, flat)
         x = inputs.permute(0, 2, 3, 1).reshape(batch * height * width, -1).index_select(0, flat)
-        f, x = f.view(len(queries), 4, -1), x.view(len(queries), 4, -1)  # [M, 4, C], [M, 4, C_in]
+        # -1 rather than len(queries): an exported graph keeps M symbolic
+        f, x = f.view(-1, 4, f.shape[-1]), x.view(-1, 4, x.shape[-1])  # [M, 4, C], [M, 4, C_in]
         dx = x - queries.features[:, None, :]
         geometry = torch.cat([dx, dx.abs()], dim=-1)  # [M, 4, 2 C_in]
         attention = torch.cat([geometry, torch.log(weights + 1e-3)[..., None]], dim=-1)

@@ -24,7 +24,7 @@ from torch import nn
 
 from sphnet._checks import check_positive_ints
 from sphnet.errors import InputArrayError
-from sphnet.harmonics import so3_fft, so3_ifft
+from sphnet.nn._arithmetic import so3_analysis, so3_synthesis
 
 __all__ = ["SO3Resample", "so3_resample"]
 
@@ -34,7 +34,7 @@ def so3_resample(x: torch.Tensor, b_in: int, b_out: int) -> torch.Tensor:
     side = 2 * b_in
     if x.ndim < 3 or tuple(x.shape[-3:]) != (side, side, side):
         raise InputArrayError(f"so3_resample: expected [..., {side}, {side}, {side}], got {list(x.shape)}")
-    return so3_ifft(so3_fft(x, l_max=min(b_in, b_out)), b_out)
+    return so3_synthesis(so3_analysis(x, l_max=min(b_in, b_out)), b_out)
 
 
 class SO3Resample(nn.Module):

@@ -41,9 +41,10 @@ from torch import nn
 
 from sphnet._checks import check_ints_at_least, check_positive_ints
 from sphnet.errors import ConfigError, InputArrayError
-from sphnet.harmonics import s2_fft, s2_num_coeffs, so3_ifft, so3_num_coeffs
+from sphnet.harmonics import s2_num_coeffs, so3_num_coeffs
+from sphnet.nn._arithmetic import s2_analysis, so3_synthesis
 from sphnet.nn.kernel_grids import S2KernelGrid
-from sphnet.nn.so3conv import _wigner_d_all, add_bias_to_coefficients, complex_dtype_of
+from sphnet.nn.so3conv import _wigner_d_all, add_bias_to_coefficients, complex_dtype_of, kernel_dft_table
 
 __all__ = ["S2Conv"]
 
@@ -131,14 +132,30 @@ class S2Conv(nn.Module):
         k = (self.weight * self.scaling).to(complex_dtype_of(self.weight.dtype))
         return torch.fft.ifft(k, dim=-1) * self.kernel_grid.n_alpha
 
-    def spectral_forward(self, coeffs: torch.Tensor) -> torch.Tensor:
-        """`[batch, in, L(L+1)/2]` S2 coefficients -> `[batch, out, P(L)]` SO(3) coefficients (no bias)."""
+    def kernel_dft_real(self) -> torch.Tensor:
+        """:meth:`kernel_dft` as real pairs (by cos/sin tables): `[2, in, out, n_beta, n_alpha]`."""
+        table = kernel_dft_table(self.kernel_grid.n_alpha, None, self.weight.dtype, self.weight.device)
+        return torch.einsum("ioja,zaq->ziojq", self.weight * self.scaling, table)
+
+    def _check_coefficients(self, coeffs: torch.Tensor) -> None:
         L = self.degrees
-        if coeffs.ndim != 3 or coeffs.shape[1] != self.in_channels or coeffs.shape[2] != s2_num_coeffs(L):
+        shape = [self.in_channels, s2_num_coeffs(L)] + ([] if coeffs.is_complex() else [2])
+        if list(coeffs.shape[1:]) != shape:
             raise InputArrayError(
-                f"S2Conv.spectral_forward: expected coefficients [batch, {self.in_channels}, "
-                f"{s2_num_coeffs(L)}], got {list(coeffs.shape)}"
+                f"S2Conv.spectral_forward: expected coefficients [batch, {', '.join(map(str, shape))}], "
+                f"got {list(coeffs.shape)}"
             )
+
+    def spectral_forward(self, coeffs: torch.Tensor) -> torch.Tensor:
+        """`[batch, in, L(L+1)/2]` S2 coefficients -> `[batch, out, P(L)]` SO(3) coefficients (no bias).
+
+        Complex coefficients, or real pairs `[batch, in, L(L+1)/2, 2]` -> `[batch, out, P(L), 2]` (the same
+        products in real arithmetic, :mod:`sphnet.nn._arithmetic`).
+        """
+        self._check_coefficients(coeffs)
+        if not coeffs.is_complex():
+            return self._spectral_forward_real(coeffs)
+        L = self.degrees
         batch = coeffs.shape[0]
         sign = self._sign.to(coeffs.real.dtype)
         src = torch.cat([coeffs, coeffs.conj() * sign, coeffs.new_zeros(*coeffs.shape[:-1], 1)], dim=-1)
@@ -148,6 +165,21 @@ class S2Conv(nn.Module):
         y = torch.einsum("bolmjp,lpj->bolmp", z, self._dtab.to(coeffs.dtype))  # [b, o, l, m, p]
         return y.reshape(batch, self.out_channels, -1).index_select(-1, self._perm)
 
+    def _spectral_forward_real(self, coeffs: torch.Tensor) -> torch.Tensor:
+        """:meth:`spectral_forward` on pairs `[batch, in, P_S2, 2]` -> `[batch, out, P(L), 2]`."""
+        L = self.degrees
+        batch = coeffs.shape[0]
+        re, im = coeffs.unbind(-1)
+        sign, zero = self._sign.to(re.dtype), re.new_zeros(*re.shape[:-1], 1)
+        src = torch.stack([torch.cat([re, re * sign, zero], -1), torch.cat([im, -im * sign, zero], -1)])
+        c = src.index_select(-1, self._gather).view(2, batch, self.in_channels, L, 2 * L - 1)
+        z = torch.einsum("zbilm,wiojq->zwbolmjq", c, self.kernel_dft_real())  # all four real products
+        z = torch.stack([z[0, 0] - z[1, 1], z[0, 1] + z[1, 0]])  # [re/im, b, o, l, m, j, q]
+        z = z.index_select(-1, self._p_mod)  # the residue q = p mod n_alpha
+        y = torch.einsum("ybolmjp,lpj->ybolmp", z, self._dtab.to(re.dtype))  # [re/im, b, o, l, m, p]
+        y = y.reshape(2, batch, self.out_channels, -1).index_select(-1, self._perm)
+        return y.permute(1, 2, 3, 0)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x `[batch, in, 2b_in, 2b_in]` -> `[batch, out, 2b_grid_out, 2b_grid_out, 2b_grid_out]`."""
         side = 2 * self.b_in
@@ -155,8 +187,10 @@ class S2Conv(nn.Module):
             raise InputArrayError(
                 f"S2Conv: expected input [batch, {self.in_channels}, {side}, {side}], got {list(x.shape)}"
             )
-        coeffs = s2_fft(x, l_max=self.degrees)
-        return so3_ifft(add_bias_to_coefficients(self.spectral_forward(coeffs), self.bias), self.b_grid_out)
+        coeffs = s2_analysis(x, l_max=self.degrees)
+        return so3_synthesis(
+            add_bias_to_coefficients(self.spectral_forward(coeffs), self.bias), self.b_grid_out
+        )
 
     def operation_counts(self, batch: int = 1) -> dict[str, int]:
         """Complex multiply-adds as executed (batch ``batch``).

@@ -34,7 +34,7 @@ from torch import nn
 
 from sphnet._checks import check_positive_ints
 from sphnet.errors import ConfigError, InputArrayError
-from sphnet.harmonics import s2_fft, s2_ifft
+from sphnet.nn._arithmetic import s2_analysis, s2_synthesis
 
 __all__ = ["S2GridConv", "S2ZonalConv", "pad_sphere", "zonal_degree_response"]
 
@@ -171,9 +171,13 @@ class S2ZonalConv(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x `[batch, in, 2b, 2b]` -> `[batch, out, 2b, 2b]`."""
-        coeffs = s2_fft(x)  # [batch, in, b (b + 1) / 2]
-        mixing = self.degree_mixing()[self._degree].to(coeffs.dtype)  # [n, out, in]
-        y = s2_ifft(torch.einsum("noi,bin->bon", mixing, coeffs), self.bandwidth)
+        coeffs = s2_analysis(x)  # [batch, in, b (b + 1) / 2] (pairs [..., 2] in real arithmetic)
+        mixing = self.degree_mixing()[self._degree]  # [n, out, in]
+        if coeffs.is_complex():
+            y = torch.einsum("noi,bin->bon", mixing.to(coeffs.dtype), coeffs)
+        else:
+            y = torch.einsum("noi,binz->bonz", mixing, coeffs)
+        y = s2_synthesis(y, self.bandwidth)
         return y if self.bias is None else y + self.bias.view(1, -1, 1, 1)
 
     def extra_repr(self) -> str:

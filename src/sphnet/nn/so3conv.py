@@ -57,7 +57,8 @@ from torch.utils.checkpoint import checkpoint as _checkpoint
 from sphnet._cache import tensor_cache
 from sphnet._checks import check_ints_at_least, check_positive_ints
 from sphnet.errors import ConfigError, InputArrayError
-from sphnet.harmonics import so3_fft, so3_ifft, so3_num_coeffs, so3_offset, wigner_d_matrices
+from sphnet.harmonics import so3_num_coeffs, so3_offset, wigner_d_matrices
+from sphnet.nn._arithmetic import so3_analysis, so3_synthesis
 from sphnet.nn.kernel_grids import SO3KernelGrid
 
 __all__ = ["SO3Conv"]
@@ -69,12 +70,16 @@ _CHUNK_ELEMENTS = 1 << 22
 def add_bias_to_coefficients(coeffs: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
     """Add a constant per channel through the l = 0 coefficient: c^0_00 += bias / N_0, N_0 = 1/sqrt(8 pi^2).
 
-    coeffs `[batch, channel, P]` complex, bias `[channel]`; the same as adding it on the synthesised grid,
-    without another pass over the (much larger) grid.
+    coeffs `[batch, channel, P]` complex (or real pairs `[batch, channel, P, 2]`), bias `[channel]`; the same
+    as adding it on the synthesised grid, without another pass over the (much larger) grid.
     """
     if bias is None:
         return coeffs
-    dc = coeffs[..., :1] + (bias * math.sqrt(8 * math.pi**2)).to(coeffs.dtype)[:, None]
+    dc = bias * math.sqrt(8 * math.pi**2)
+    if not coeffs.is_complex():  # pairs: the real part of c^0_00
+        dc = coeffs[..., :1, :] + torch.stack([dc, torch.zeros_like(dc)], dim=-1).to(coeffs.dtype)[:, None]
+        return torch.cat([dc, coeffs[..., 1:, :]], dim=-2)
+    dc = coeffs[..., :1] + dc.to(coeffs.dtype)[:, None]
     return torch.cat([dc, coeffs[..., 1:]], dim=-1)
 
 
@@ -85,6 +90,28 @@ def complex_dtype_of(dtype: torch.dtype) -> torch.dtype:
     if dtype == torch.float64:
         return torch.complex128
     raise TypeError(f"spherical convolutions need float32 or float64 inputs, got {dtype}")
+
+
+@tensor_cache(maxsize=64)
+def kernel_dft_table(
+    n_alpha: int, n_gamma: int | None, dtype: torch.dtype, device: torch.device
+) -> torch.Tensor:
+    """cos and sin tables of the kernels' DFT, for :meth:`SO3Conv.kernel_dft_real` and S2Conv's.
+
+    ``n_gamma`` None (S2 rings): `[2, n_alpha (a), n_alpha (q)]` of 2 pi q a / n_alpha. Otherwise
+    `[2, n_alpha (a), n_gamma (c), n_alpha (q), M (r)]` of 2 pi (u a / n_alpha + v c / n_gamma) with the
+    frequencies (u, v) = ((q - r) mod n_alpha, r mod n_gamma) of W', M = lcm(n_alpha, n_gamma).
+    """
+    a = torch.arange(n_alpha, dtype=torch.float64)
+    if n_gamma is None:
+        phase = 2 * math.pi * a[:, None] * a[None, :] / n_alpha
+    else:
+        period = math.lcm(n_alpha, n_gamma)
+        q, r = torch.arange(n_alpha)[:, None], torch.arange(period)[None, :]
+        u, v = ((q - r) % n_alpha).double(), (r % n_gamma).double()
+        c = torch.arange(n_gamma, dtype=torch.float64)
+        phase = 2 * math.pi * (a[:, None, None, None] * u / n_alpha + c[None, :, None, None] * v / n_gamma)
+    return torch.stack([torch.cos(phase), torch.sin(phase)]).to(device=device, dtype=dtype)
 
 
 @tensor_cache(maxsize=64)
@@ -255,6 +282,13 @@ class SO3Conv(nn.Module):
         w = w[:, :, :, self._w_u, self._w_v]  # [i, o, j, q, r]
         return w.permute(3, 0, 2, 4, 1).reshape(grid.n_alpha, -1, self.out_channels)
 
+    def kernel_dft_real(self) -> torch.Tensor:
+        """:meth:`kernel_dft` as real pairs (by cos/sin tables): `[2, n_alpha, in n_beta M, out]`."""
+        grid = self.kernel_grid
+        table = kernel_dft_table(grid.n_alpha, grid.n_gamma, self.weight.dtype, self.weight.device)
+        w = torch.einsum("iojac,zacqr->zqijro", self.weight * self.scaling, table)
+        return w.reshape(2, grid.n_alpha, -1, self.out_channels)
+
     def _chunk_product(self, src: torch.Tensor, w: torch.Tensor, chunk: int) -> torch.Tensor:
         """Spectral product of one chunk of degrees: src `[batch, in, 2P+1]` -> `[batch, out, P_chunk]`."""
         start, end, rows = self._chunks[chunk]
@@ -291,13 +325,50 @@ class SO3Conv(nn.Module):
         y = y.view(n_alpha, batch, rows, -1).permute(1, 3, 0, 2).reshape(batch, -1, n_alpha * rows)
         return y.index_select(-1, getattr(self, f"_perm{chunk}"))  # [b, out, (l, m, p)]
 
+    def _chunk_product_real(self, src: torch.Tensor, w: torch.Tensor, chunk: int) -> torch.Tensor:
+        """:meth:`_chunk_product` on pairs: src `[2, batch, in, 2P+1]`, w `[2, n_alpha, K, out]` ->
+        `[batch, out, P_chunk, 2]`; the complex product of step B is one real matmul
+        [g_re | g_im] [[w_re, w_im], [-w_im, w_re]]."""
+        start, end, rows = self._chunks[chunk]
+        batch = src.shape[1]
+        n_alpha, n_beta, period = self.kernel_grid.n_alpha, self.kernel_grid.n_beta, self.period
+        dtab = self._dtab.to(src.dtype)
+        g_lo = self._degree_meta[start][0]
+        g_hi = self._degree_meta[end - 1][0] + (2 * end - 1) * period * self._degree_meta[end - 1][2]
+        sizes = [(2 * l + 1) * period * self._degree_meta[l][2] for l in range(start, end)]
+        gathered = src.index_select(-1, self._gather[g_lo:g_hi]).split(sizes, dim=-1)
+        pieces = []
+        for l in range(start, end):
+            _, d_off, t_len, u_len, r_len = self._degree_meta[l]
+            c = gathered[l - start].unflatten(-1, (2 * l + 1, period, t_len))  # [z, b, i, m, r, t]
+            tab = dtab[d_off : d_off + n_beta * period * t_len * u_len * n_alpha]
+            part = torch.einsum("zbimrt,jrtuq->zqbmuijr", c, tab.view(n_beta, period, t_len, u_len, n_alpha))
+            pieces.append(part.reshape(2, n_alpha, batch, r_len, -1))
+        g = torch.cat(pieces, dim=3).reshape(2, n_alpha, batch * rows, -1)  # [z, q, b * rows, K]
+        rhs = torch.cat([torch.cat([w[0], w[1]], dim=-1), torch.cat([-w[1], w[0]], dim=-1)], dim=1)
+        y = torch.bmm(torch.cat([g[0], g[1]], dim=-1), rhs)  # [q, b * rows, (re/im, out)]
+        y = y.view(n_alpha, batch, rows, 2, -1).permute(3, 1, 4, 0, 2).reshape(2, batch, -1, n_alpha * rows)
+        return y.index_select(-1, getattr(self, f"_perm{chunk}")).permute(1, 2, 3, 0)
+
     def spectral_forward(self, coeffs: torch.Tensor) -> torch.Tensor:
-        """The correlation on coefficients: `[batch, in, P(L)]` complex -> `[batch, out, P(L)]` (no bias)."""
-        if coeffs.ndim != 3 or coeffs.shape[1] != self.in_channels or coeffs.shape[2] != self.num_coeffs:
+        """The correlation on coefficients: `[batch, in, P(L)]` complex -> `[batch, out, P(L)]` (no bias).
+
+        Real pairs `[batch, in, P(L), 2]` give pairs `[batch, out, P(L), 2]`: the same products in real
+        arithmetic (:mod:`sphnet.nn._arithmetic`).
+        """
+        shape = [self.in_channels, self.num_coeffs] + ([] if coeffs.is_complex() else [2])
+        if list(coeffs.shape[1:]) != shape:
             raise InputArrayError(
-                f"SO3Conv.spectral_forward: expected coefficients [batch, {self.in_channels}, "
-                f"{self.num_coeffs}], got {list(coeffs.shape)}"
+                f"SO3Conv.spectral_forward: expected coefficients [batch, {', '.join(map(str, shape))}], "
+                f"got {list(coeffs.shape)}"
             )
+        if not coeffs.is_complex():
+            re, im = coeffs.unbind(-1)
+            sign, zero = self._sign.to(re.dtype), re.new_zeros(*re.shape[:-1], 1)
+            src = torch.stack([torch.cat([re, re * sign, zero], -1), torch.cat([im, -im * sign, zero], -1)])
+            w = self.kernel_dft_real()
+            outs = [self._chunk_product_real(src, w, k) for k in range(len(self._chunks))]
+            return outs[0] if len(outs) == 1 else torch.cat(outs, dim=-2)
         sign = self._sign.to(coeffs.real.dtype)
         zero = coeffs.new_zeros(*coeffs.shape[:-1], 1)
         src = torch.cat([coeffs, coeffs.conj() * sign, zero], dim=-1)  # [b, i, 2P + 1]
@@ -319,15 +390,17 @@ class SO3Conv(nn.Module):
                 f"SO3Conv: expected input [batch, {self.in_channels}, {side}, {side}, {side}], "
                 f"got {list(x.shape)}"
             )
-        return self.forward_coefficients(so3_fft(x, l_max=self.degrees))
+        return self.forward_coefficients(so3_analysis(x, l_max=self.degrees))
 
     def forward_coefficients(self, coeffs: torch.Tensor) -> torch.Tensor:
-        """The layer from input coefficients `[batch, in, P(L)]` (complex) to the output grid, bias included.
+        """The layer from input coefficients `[batch, in, P(L)]` (complex, or real pairs `[..., P(L), 2]`)
+        to the output grid, bias included.
 
         Lets a caller that already holds the spectrum (a concatenation of a skip connection with an unpooled
         signal, whose spectrum is a zero-padded one) skip the grid round trip.
         """
-        return so3_ifft(add_bias_to_coefficients(self.spectral_forward(coeffs), self.bias), self.b_grid_out)
+        coeffs = add_bias_to_coefficients(self.spectral_forward(coeffs), self.bias)
+        return so3_synthesis(coeffs, self.b_grid_out)
 
     # ------------------------------------------------------------------ bookkeeping
     def operation_counts(self, batch: int = 1) -> dict[str, int]:
