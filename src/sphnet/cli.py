@@ -529,24 +529,59 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_train)
 
 
-# Each entry adds one sub-command; commands register here and nowhere else.
 def _cmd_export(args: argparse.Namespace) -> int:
-    from sphnet._io import check_output_file
-    from sphnet.checkpoint import export_weights
+    from sphnet.export import export_model
 
-    check_output_file(args.out)
-    export_weights(args.checkpoint, args.out)
-    print(f"wrote {args.out}")
+    result = export_model(args.checkpoint, args.out, args.format, check=not args.no_check)
+    if result.metadata is None:
+        print(f"wrote {result.path}")
+        return 0
+    print(f"wrote {result.path} ({result.format}) and {result.metadata}")
+    print(f"inputs {', '.join(result.inputs)}; outputs {', '.join(result.outputs)}")
+    check = result.check
+    if check is not None:
+        errors = ", ".join(
+            f"{k} {v:.2g} (relative {check.max_rel_error[k]:.2g})" for k, v in check.max_abs_error.items()
+        )
+        print(f"max |{check.runtime} - PyTorch| on a synthetic scan: {errors}")
+    elif not args.no_check:
+        print("not checked: onnxruntime is not installed (pip install onnxruntime)")
     return 0
 
 
 def _add_export(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="copy a checkpoint without its training state (for inference)")
-    p.add_argument("checkpoint", help="a checkpoint written by sphnet train, e.g. runs/small-sim/best.pt")
-    p.add_argument("out", help="where to write the inference-only checkpoint")
+    from sphnet.export import EXPORT_FORMATS
+
+    p = sub.add_parser(
+        "export",
+        help="write a checkpoint for inference: an inference-only checkpoint (default), ONNX, TorchScript "
+        "or a torch.export program",
+    )
+    p.add_argument(
+        "checkpoint",
+        help="a checkpoint written by sphnet train (e.g. runs/small-sim/best.pt) or a bundled model's name",
+    )
+    p.add_argument(
+        "out",
+        help="the file to write; every format but checkpoint also writes OUT.json (the projection that "
+        "turns points into the network input and logits into labels, input and output names)",
+    )
+    p.add_argument(
+        "--format",
+        choices=EXPORT_FORMATS,
+        default="checkpoint",
+        help="checkpoint (default: without the training state), onnx (needs sphnet[onnx]), torchscript "
+        "(torch.jit) or pt2 (torch.export)",
+    )
+    p.add_argument(
+        "--no-check",
+        action="store_true",
+        help="do not run the written export against PyTorch on a synthetic scan",
+    )
     p.set_defaults(func=_cmd_export)
 
 
+# Each entry adds one sub-command; commands register here and nowhere else.
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_demo,
     _add_simulate,
