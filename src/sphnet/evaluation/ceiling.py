@@ -131,10 +131,9 @@ def ceiling(
         groups.append(("all: " + " + ".join(samples), list(samples)))
     bar = None
     if progress:
-        from tqdm import tqdm
+        from sphnet._progress import Progress
 
-        total = len(projections) * sum(len(v) for v in samples.values())
-        bar = tqdm(total=total, desc="ceiling", unit="scan", leave=False, disable=None)
+        bar = Progress(total=len(projections) * sum(len(v) for v in samples.values()), desc="ceiling")
     try:
         for label, projection in projections:
             per_root: dict[str, dict[str, SegmentationMetrics]] = {}

@@ -161,7 +161,7 @@ def evaluate(
         split: the adapter's split (``val``, ``train``, ...); None = its default (every sequence present
             for the SemanticKITTI layout).
         max_scans: score at most this many scans per root (the first ones), None for all.
-        progress: tqdm bar per root on stderr.
+        progress: progress per root on stderr (:mod:`sphnet._progress`).
         fail_fast: the first scan that cannot be read or segmented raises its error; False: such scans are
             listed in ``DatasetEvaluation.failures`` (and :attr:`Evaluation.failures`) and the rest scored.
         dataset_options: passed to the adapter (``sequences=[...]``, ``label_map=...``).

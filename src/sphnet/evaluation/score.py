@@ -213,16 +213,17 @@ def score(
         groups: the metric group name(s) of a sample (e.g. its sensor).
         loop: counts of scored and skipped scans, points, summed stage timings and failures, updated as
             it runs; its ``fail_fast`` decides whether a bad scan stops the loop (see the module).
-        progress: a tqdm bar with this description (None: no bar); ``total`` its length.
+        progress: a progress report with this description (None: none; :class:`sphnet._progress.Progress`:
+            a bar on a terminal, lines in a log); ``total`` its length.
 
     Items of ``samples`` may be :class:`ScanFailure` records (a loader's scans that could not be read).
     """
     loop = ScoreLoop() if loop is None else loop
     bar = None
     if progress is not None:
-        from tqdm import tqdm
+        from sphnet._progress import Progress
 
-        bar = tqdm(total=total, desc=progress, unit="scan", leave=False, disable=None)
+        bar = Progress(total=total, desc=progress)
     try:
         iterator = iter(samples)
         while True:

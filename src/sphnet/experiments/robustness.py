@@ -441,7 +441,7 @@ def run_robustness(
             (default :data:`DEFAULT_TILT_SCANS`).
         seed: seed of the random sweeps (and of the tilt simulation on data that is not simulated).
         threads: torch CPU threads while it runs (None: unchanged).
-        progress: tqdm bars on stderr.
+        progress: progress on stderr (:mod:`sphnet._progress`).
 
     Raises:
         ConfigError: an unknown sweep, a bad ``max_scans`` / ``seed`` / ``threads``, sweeps that need data

@@ -203,9 +203,9 @@ def iter_segment_files(
     scans = find_scans(inputs, exclude=out_dir, format=format)
     bar = None
     if progress:
-        from tqdm import tqdm
+        from sphnet._progress import Progress
 
-        bar = tqdm(total=len(scans), desc="segment", unit="scan", leave=False, disable=None)
+        bar = Progress(total=len(scans), desc="segment")
     try:
         with folder_lock(out_dir, "sphnet segment") as lock:
             recover_folder(out_dir, recursive=True)
@@ -310,7 +310,7 @@ def segment_files(
         format: point format for every file (``formats.FORMATS``); from each extension when None.
         label_ids: ``"sphnet5"`` (five-class ids) or ``"semantickitti"`` (representative raw ids).
         ply, png: also write the coloured PLY / the PNG of the grid.
-        progress: tqdm bar on stderr.
+        progress: report progress on stderr (:mod:`sphnet._progress`: a bar on a terminal, else lines).
         loop: counts, summed timings and failures of the run; with ``ScoreLoop(fail_fast=False)`` a scan
             that cannot be read or segmented is listed in ``loop.failures`` and the others are segmented
             (default: the first such scan raises its error).

@@ -232,7 +232,7 @@ class TrainConfig:
     threads: int | None = None  # torch CPU threads of this process (None: torch's default)
     tensorboard: bool = False  # also log to OUT_DIR/tensorboard (needs the tensorboard package)
     log_every: int = 10  # optimiser steps between log rows
-    progress: bool = True  # tqdm progress bars (rank 0 only)
+    progress: bool = True  # progress on stderr: bars on a terminal, lines in a log (rank 0 only)
     # optimiser steps with a non-finite loss or gradient that are skipped (not applied) before the run
     # stops with an error naming the epoch and step; 0: the first one stops it
     skip_nonfinite_steps: int = 0

@@ -371,7 +371,7 @@ def _statistics(
 ) -> Statistics:
     """Labelled-cell counts and class weights, and the range normalisation unless the config fixes both
     ``projection.range_mean`` and ``range_std``, from the scans of epoch 0."""
-    from tqdm import tqdm
+    from sphnet._progress import Progress
 
     indices = epoch_subset([len(d) for d in datasets], config.data.scans_per_epoch, config.seed, 0)
     stats = ScanStatistics(datasets, projection, indices)
@@ -380,9 +380,7 @@ def _statistics(
     cells = 0
     counts = torch.zeros(NUM_CLASSES, dtype=torch.int64)
     t0 = time.perf_counter()
-    bar = tqdm(
-        loader, total=len(stats), desc="statistics", disable=not (config.progress and show), leave=False
-    )
+    bar = Progress(loader, total=len(stats), desc="statistics", enabled=config.progress and show)
     for item in bar:
         if isinstance(item, ScanFailure):
             raise item.error()
@@ -660,7 +658,7 @@ class Trainer:
         An optimiser step whose loss or gradient is not finite is not applied: it is skipped while the run
         has skipped fewer than ``skip_nonfinite_steps``, else TrainingDivergedError names where it happened.
         """
-        from tqdm import tqdm
+        from sphnet._progress import Progress
 
         run, cfg, state = self.run, self.config, self.state
         self.model.train()
@@ -673,12 +671,12 @@ class Trainer:
         pending: list[dict[str, float]] = []  # loss parts of the micro-batches of the step being built
         stats: list[tuple[torch.Tensor, torch.Tensor]] | None = None  # normalisation statistics before it
         t0 = time.perf_counter()
-        bar = tqdm(
+        bar = Progress(
             run.loader,
             total=n_micro,
             desc=f"epoch {state.epoch + 1}/{cfg.epochs}",
-            disable=not (cfg.progress and run.dist.is_main),
-            leave=False,
+            unit="batch",
+            enabled=cfg.progress and run.dist.is_main,
         )
         run.optimizer.zero_grad(set_to_none=True)
         try:

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sphnet._io import atomic_open
+from sphnet._progress import Progress
 from sphnet.data.formats import write_kitti_bin, write_kitti_label
 from sphnet.data.sensors import (
     Mount,
@@ -190,7 +191,8 @@ def write_dataset(
             ``randomize.mount`` draws the mounts.
         options: sensor-model options (default: realistic).
         first_sequence: number of the first sequence folder.
-        progress: show a tqdm progress bar on stderr.
+        progress: report progress on stderr (a bar on a terminal, else a line every 30 s and at the end;
+            :mod:`sphnet._progress`).
         randomize: what is drawn anew per scan (random sensors' ranges, mount ranges); None: only the
             ``"random"`` sensors are drawn, from the default ranges.
         rig: all ``sensors`` form one rig: one sequence whose scans merge them in the vehicle frame.
@@ -258,9 +260,7 @@ def write_dataset(
                 fh.write(text)
     bar = None
     if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=scans * len(sequences), desc="simulate", unit="scan")
+        bar = Progress(total=scans * len(sequences), desc="simulate")
     try:
         for i in range(scans):
             todo = [seq for seq in sequences if not _complete(*seq.paths(f"{i:06d}"))]
