@@ -110,8 +110,10 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     from sphnet._io import check_output_folder
     from sphnet.evaluation import ScoreLoop
     from sphnet.inference import Segmenter, find_scans, iter_segment_files
+    from sphnet.inference._bags import check_bag_topics
 
     scans = find_scans(args.inputs, exclude=args.out, format=args.format)  # before the model loads
+    check_bag_topics(scans, args.topic)
     check_output_folder(args.out)
     segmenter = Segmenter.from_checkpoint(args.model, device=args.device, decoder=_decoder(args))
     loop = ScoreLoop(fail_fast=args.fail_fast)
@@ -124,6 +126,8 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         label_ids=args.label_ids,
         progress=not args.quiet,
         loop=loop,
+        topic=args.topic,
+        labelled_bag=args.labelled_bag,
     )
     for result in files:
         dropped += result.points_read - result.points_segmented
@@ -147,13 +151,15 @@ def _cmd_segment(args: argparse.Namespace) -> int:
 
 def _add_segment(sub: argparse._SubParsersAction) -> None:
     from sphnet.data.formats import FORMATS, SCAN_EXTENSIONS
+    from sphnet.data.formats.registry import CONTAINER_SUFFIXES
 
     p = sub.add_parser("segment", help="label scan files: one .label, a coloured PLY and a PNG per scan")
     p.add_argument(
         "inputs",
         nargs="+",
         metavar="SCAN_OR_DIR",
-        help=f"scan files or folders (searched recursively for {', '.join(SCAN_EXTENSIONS)})",
+        help=f"scan files, ROS bags ({', '.join(CONTAINER_SUFFIXES)} or a ROS2 bag folder) or folders "
+        f"(searched recursively for {', '.join(SCAN_EXTENSIONS)} and bags)",
     )
     p.add_argument(
         "--model", default=None, help="checkpoint or bundled model name (default: the bundled model)"
@@ -171,6 +177,21 @@ def _add_segment(sub: argparse._SubParsersAction) -> None:
         default="sphnet5",
         help="ids in the .label files: the five classes 0..5 (default) or one SemanticKITTI id "
         "per class (0, 10 car, 30 person, 40 road, 50 building, 70 vegetation)",
+    )
+    g = p.add_argument_group(
+        "ROS bags (needs sphnet[ros])",
+        "every PointCloud2 message of a bag is a scan: OUT/BAG/000000.label, ... and OUT/BAG/messages.txt",
+    )
+    g.add_argument(
+        "--topic",
+        default=None,
+        help="the PointCloud2 topic of the bags, e.g. /points (default: a bag's only PointCloud2 topic)",
+    )
+    g.add_argument(
+        "--labelled-bag",
+        action="store_true",
+        help="also write a copy of each bag with the topic TOPIC/labelled: its clouds with a uint32 "
+        "field label (OUT/BAG_labelled.bag, or the ROS2 bag folder OUT/BAG_labelled)",
     )
     _add_decoder(p)
     _add_fail_fast(p)

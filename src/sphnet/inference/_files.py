@@ -9,7 +9,8 @@ Output per scan ``<stem>`` (``000123.bin`` -> ``000123``; ``x.pcd.bin`` -> ``x``
     * ``<stem>.ply``: the kept points with ``red green blue`` (class colour) and ``label`` (five-class id).
     * ``<stem>.png``: input range, prediction on the grid (sphere or range image).
 A scan named on the command line goes to ``OUT/<stem>.*``; a scan found under a folder ``D`` goes to
-``OUT/<path relative to D without its suffix>.*``, so sequences of a dataset keep apart.
+``OUT/<path relative to D without its suffix>.*``, so sequences of a dataset keep apart. A ROS bag is one
+entry with the stem of a file, and each message of its topic a scan (:mod:`sphnet.inference._bags`).
 
 The outputs of one scan are committed together (:func:`sphnet._io.atomic_files`): a scan has its complete
 set of files or none (an output this run does not write, e.g. ``png=False``, is removed from an earlier
@@ -22,7 +23,7 @@ below such a folder for scans.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -40,9 +41,11 @@ from sphnet.data.formats import (
     write_kitti_label,
     write_ply,
 )
+from sphnet.data.formats.rosbag import is_bag
 from sphnet.errors import ConfigError, InputFileError, UnknownFormatError
 from sphnet.evaluation.score import SCAN_ERRORS, InferenceTimings, ScoreLoop
-from sphnet.inference._segmenter import Segmenter
+from sphnet.inference._bags import count_scans, segment_bag
+from sphnet.inference._segmenter import ScanPrediction, Segmenter
 from sphnet.viz import save_prediction_png
 
 __all__ = [
@@ -112,8 +115,10 @@ def _folder_scans(folder: Path, skip: str | None) -> list[Path]:
             ):
                 continue
             kept.append(d)
-        dirs[:] = kept
-        files += [f for f in (Path(here, n) for n in names) if _is_scan_file(f)]
+        bags = [d for d in kept if is_bag(Path(here, d))]  # a ROS2 bag folder is one entry, not searched
+        dirs[:] = [d for d in kept if d not in bags]
+        found = (Path(here, n) for n in [*names, *bags])
+        files += [f for f in found if _is_scan_file(f) or (is_bag(f) and not f.name.startswith("."))]
     return sorted(files)
 
 
@@ -140,7 +145,7 @@ def find_scans(
     found: list[tuple[Path, Path]] = []
     for entry in inputs:
         p = Path(entry)
-        if p.is_dir():
+        if p.is_dir() and not is_bag(p):
             if skip is not None and _is_below(os.path.realpath(p), skip):
                 raise ConfigError(
                     f"the output folder {exclude} is the input folder {p} or holds it; choose another --out"
@@ -149,8 +154,8 @@ def find_scans(
             if not files:
                 raise InputFileError(p, f"folder holds no scan files ({', '.join(SCAN_EXTENSIONS)})")
             found += [(f, f.relative_to(p).parent / scan_stem(f)) for f in files]
-        elif p.is_file():
-            if format is None:
+        elif p.is_file() or is_bag(p):
+            if format is None and not is_bag(p):
                 detect_format(p)
             found.append((p, Path(scan_stem(p))))
         elif p.is_symlink():
@@ -195,6 +200,8 @@ def iter_segment_files(
     png: bool = True,
     progress: bool = False,
     loop: ScoreLoop | None = None,
+    topic: str | None = None,
+    labelled_bag: bool = False,
 ) -> Iterator[SegmentedFile]:
     """:func:`segment_files`, yielding each result as soon as its files are written."""
     loop = ScoreLoop() if loop is None else loop
@@ -205,11 +212,29 @@ def iter_segment_files(
     if progress:
         from sphnet._progress import Progress
 
-        bar = Progress(total=len(scans), desc="segment")
+        bar = Progress(total=count_scans(scans, topic), desc="segment")
     try:
         with folder_lock(out_dir, "sphnet segment") as lock:
             recover_folder(out_dir, recursive=True)
             for scan_path, rel in scans:
+                if is_bag(scan_path):  # a scan per message
+                    bag = segment_bag(
+                        segmenter,
+                        scan_path,
+                        out_dir / rel,
+                        _segment_one,
+                        bar,
+                        topic=topic,
+                        label_ids=label_ids,
+                        ply=ply,
+                        png=png,
+                        loop=loop,
+                        labelled_bag=labelled_bag,
+                    )
+                    for written in bag:
+                        lock.keep()
+                        yield written
+                    continue
                 written = _segment_one(segmenter, scan_path, out_dir / rel, format, label_ids, ply, png, loop)
                 if bar is not None:
                     bar.update(1)
@@ -230,8 +255,12 @@ def _segment_one(
     ply: bool,
     png: bool,
     loop: ScoreLoop,
+    read: Callable[[], ScanPrediction] | None = None,
 ) -> SegmentedFile | None:
-    """Segment one scan and commit its outputs together; None when it failed (listed in ``loop``)."""
+    """Segment one scan and commit its outputs together; None when it failed (listed in ``loop``).
+
+    ``read`` reads and segments the scan when it is not a file of its own (a bag message).
+    """
     label_path = base.with_name(base.name + ".label")
     ply_path = base.with_name(base.name + ".ply")
     png_path = base.with_name(base.name + ".png")
@@ -242,7 +271,7 @@ def _segment_one(
             "folder so that it is not overwritten"
         )
     try:
-        result = segmenter.segment_file(scan_path, format)
+        result = segmenter.segment_file(scan_path, format) if read is None else read()
     except SCAN_ERRORS as err:
         loop.fail(err, str(scan_path))
         return None
@@ -300,6 +329,8 @@ def segment_files(
     png: bool = True,
     progress: bool = False,
     loop: ScoreLoop | None = None,
+    topic: str | None = None,
+    labelled_bag: bool = False,
 ) -> list[SegmentedFile]:
     """Segment every scan of ``inputs`` (files, or folders searched recursively) into ``out``.
 
@@ -314,6 +345,8 @@ def segment_files(
         loop: counts, summed timings and failures of the run; with ``ScoreLoop(fail_fast=False)`` a scan
             that cannot be read or segmented is listed in ``loop.failures`` and the others are segmented
             (default: the first such scan raises its error).
+        topic: the PointCloud2 topic of ROS bags among the inputs (None: a bag's only one).
+        labelled_bag: also write a copy of each bag with the labelled clouds (:mod:`sphnet.inference._bags`).
 
     Raises:
         InputFileError / UnknownFormatError: a missing input, a folder without scans, an unreadable file.
@@ -331,5 +364,7 @@ def segment_files(
             png=png,
             progress=progress,
             loop=loop,
+            topic=topic,
+            labelled_bag=labelled_bag,
         )
     )

@@ -235,7 +235,10 @@ class Segmenter:
         """
         t0 = time.perf_counter()
         scan = read_scan(path, format, find_labels=with_labels)
-        reading = time.perf_counter() - t0
+        return self.segment_scan(scan, reading=time.perf_counter() - t0)
+
+    def segment_scan(self, scan: Scan, *, reading: float = 0.0) -> ScanPrediction:
+        """Segment a scan already read (a file's, a bag message's); ``reading`` its reading seconds."""
         prediction = self.predict(scan.points, intensity=scan.intensity)
         prediction.timings.reading = reading
         row_labels = file_row_labels(scan, prediction.labels)

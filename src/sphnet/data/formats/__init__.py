@@ -22,7 +22,8 @@ Layout: :mod:`.registry` lists every format (name, extensions, reader, label-fil
 the only place they are written down; :mod:`.core` reads any of them (:func:`read_scan`,
 :func:`read_labels`, :func:`finish_scan`); one module per format holds its reader and writers
 (:mod:`.kitti`, :mod:`.nuscenes`, :mod:`.pcd`, :mod:`.ply`, :mod:`.las`, :mod:`.npy`, :mod:`.npz`,
-:mod:`.txt`).
+:mod:`.txt`). A ROS bag holds many scans (the messages of a PointCloud2 topic): :mod:`.rosbag` reads them
+(``read_bag_scans``) and writes labelled copies; ``read_scan`` refuses a bag with a message saying so.
 """
 
 from sphnet.data.formats._common import DecodedScan, LabelArrays

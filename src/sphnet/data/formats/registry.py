@@ -4,7 +4,8 @@ in :mod:`sphnet.inference`, the help of ``sphnet segment``, error messages) is g
 
 Adding a point format: write its module (a reader ``path -> DecodedScan`` and its writers) and add one
 :class:`PointFormat` to :data:`POINT_FORMATS`; a label format: one :class:`LabelFormat` in
-:data:`LABEL_FILE_FORMATS`.
+:data:`LABEL_FILE_FORMATS`; a container of many scans (ROS bags): one :class:`ContainerFormat` in
+:data:`CONTAINER_FORMATS`.
 """
 
 from __future__ import annotations
@@ -13,11 +14,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from sphnet.data.formats import kitti, las, npy, npz, nuscenes, pcd, ply, txt
+from sphnet.data.formats import kitti, las, npy, npz, nuscenes, pcd, ply, rosbag, txt
 from sphnet.data.formats._common import DecodedScan, LabelArrays, PathLike
 from sphnet.errors import UnknownFormatError
 
 __all__ = [
+    "CONTAINER_FORMATS",
+    "CONTAINER_SUFFIXES",
     "FORMATS",
     "LABEL_FILE_FORMATS",
     "LABEL_FILE_SUFFIXES",
@@ -26,9 +29,11 @@ __all__ = [
     "POINT_FORMATS",
     "SCAN_EXTENSIONS",
     "SEMANTICKITTI_LAYOUT",
+    "ContainerFormat",
     "LabelFormat",
     "LabelLayout",
     "PointFormat",
+    "container_format_of",
     "detect_format",
     "label_file_format",
     "point_format",
@@ -130,6 +135,38 @@ POINT_FORMATS: tuple[PointFormat, ...] = (
     PointFormat("npz", (".npz",), npz.read_npz, "numpy archive"),
 )
 
+
+@dataclass(frozen=True)
+class ContainerFormat:
+    """A file or folder that holds many scans (the messages of a ROS bag topic), not one.
+
+    Attributes:
+        name: the format's name (``Scan.metadata["format"]`` of its scans).
+        suffixes: lower-case file-name endings of its files.
+        detect: ``path -> bool``, whether a file or folder is one (a folder container has no suffix).
+        summary: a few words on the content, for help and error messages.
+        how: how to read its scans, for the error of :func:`~sphnet.data.formats.read_scan`.
+    """
+
+    name: str
+    suffixes: tuple[str, ...]
+    detect: Callable[[Path], bool]
+    summary: str
+    how: str
+
+
+#: Every container format. Their scans are not files: ``sphnet segment`` reads a bag with ``--topic``
+#: (:mod:`sphnet.inference`), the module reads them (:func:`sphnet.data.formats.rosbag.read_bag_scans`).
+CONTAINER_FORMATS: tuple[ContainerFormat, ...] = (
+    ContainerFormat(
+        "rosbag",
+        rosbag.BAG_SUFFIXES,
+        rosbag.is_bag,
+        "ROS1 .bag, ROS2 bag folder, .db3 or .mcap of PointCloud2 messages, needs rosbags",
+        "sphnet segment BAG --topic TOPIC, or sphnet.data.formats.rosbag.read_bag_scans(BAG, TOPIC)",
+    ),
+)
+
 #: Every label-file format.
 LABEL_FILE_FORMATS: tuple[LabelFormat, ...] = (
     LabelFormat("kitti", ".label", kitti.read_kitti_label, "SemanticKITTI uint32"),
@@ -150,6 +187,8 @@ FORMATS: tuple[str, ...] = tuple(f.name for f in POINT_FORMATS)
 LABEL_FORMATS: tuple[str, ...] = tuple(f.name for f in LABEL_FILE_FORMATS)
 #: Every point-cloud file extension, in :data:`POINT_FORMATS` order.
 SCAN_EXTENSIONS: tuple[str, ...] = tuple(ext for f in POINT_FORMATS for ext in f.extensions)
+#: File-name endings of container formats (bags).
+CONTAINER_SUFFIXES: tuple[str, ...] = tuple(s for f in CONTAINER_FORMATS for s in f.suffixes)
 #: Name endings of label files that carry a scan extension; file discovery skips them.
 LABEL_FILE_SUFFIXES: tuple[str, ...] = tuple(
     f.scan_like_suffix for f in LABEL_FILE_FORMATS if f.scan_like_suffix
@@ -168,13 +207,26 @@ def _match_extension(name: str) -> tuple[str, PointFormat] | None:
     return next(((e, f) for e, f in _BY_EXTENSION if low.endswith(e) and len(low) > len(e)), None)
 
 
+def container_format_of(path: PathLike) -> ContainerFormat | None:
+    """The container format ``path`` is (a bag file or folder), or None."""
+    p = Path(path)
+    return next((f for f in CONTAINER_FORMATS if f.detect(p)), None)
+
+
 def point_format_of(path: PathLike) -> PointFormat:
     """The point format of ``path`` from its extension.
 
     Raises:
-        UnknownFormatError: the extension is not in :data:`SCAN_EXTENSIONS`.
+        UnknownFormatError: the extension is not in :data:`SCAN_EXTENSIONS` (a container of scans, e.g. a
+            ROS bag, says how to read it).
     """
     match = _match_extension(Path(path).name)
+    container = container_format_of(path) if match is None else None
+    if container is not None:
+        raise UnknownFormatError(
+            path,
+            f"is a {container.summary.split(',')[0]} file holding many scans; read it with {container.how}",
+        )
     if match is None:
         known = ", ".join(f"{'/'.join(f.extensions)} ({f.summary})" for f in POINT_FORMATS)
         raise UnknownFormatError(
