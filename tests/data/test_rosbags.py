@@ -190,3 +190,18 @@ def test_cli_refuses_a_wrong_topic_before_the_model_loads(tmp_path: Path, sim_sc
     )
     assert "no ROS bag among the inputs" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_an_unreadable_bag_is_listed_and_the_others_are_segmented(
+    tmp_path: Path, sim_scan, tiny_checkpoint, capsys, one_torch_thread
+) -> None:
+    points, intensity = sim_scan
+    good = write_bag(tmp_path / "good.bag", [plain_cloud(points[:300], intensity[:300])])
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(b"#ROSBAG V2.0\nnot really")
+    out = tmp_path / "out"
+    argv = ["segment", str(bad), str(good), "--out", str(out), "--model", str(tiny_checkpoint()), "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"sphnet segment: error: {bad}: cannot be read as a ROS bag" in err
+    assert (out / "good" / "000000.label").is_file() and not (out / "bad").exists()

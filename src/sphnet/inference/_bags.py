@@ -32,7 +32,7 @@ from sphnet.data.formats.rosbag import (
     labelled_bag_path,
     write_labelled_bag,
 )
-from sphnet.errors import ConfigError
+from sphnet.errors import ConfigError, InputFileError
 from sphnet.evaluation.score import SCAN_ERRORS, ScoreLoop
 from sphnet.inference._segmenter import Segmenter
 
@@ -42,23 +42,32 @@ if TYPE_CHECKING:
 __all__ = ["check_bag_topics", "count_scans", "segment_bag"]
 
 
+def _messages(bag: Path, topic: str | None) -> int:
+    """The topic's messages in the bag; 1 for a bag that cannot be read (its failure is one scan's)."""
+    try:
+        return bag_message_count(bag, topic)
+    except InputFileError:
+        return 1
+
+
 def count_scans(scans: Sequence[tuple[Path, Path]], topic: str | None) -> int:
     """Scans of :func:`~sphnet.inference.find_scans`' list: 1 per file, the topic's messages per bag."""
-    return sum(bag_message_count(path, topic) if is_bag(path) else 1 for path, _ in scans)
+    return sum(_messages(path, topic) if is_bag(path) else 1 for path, _ in scans)
 
 
 def check_bag_topics(scans: Sequence[tuple[Path, Path]], topic: str | None) -> None:
     """Refuse before any work a topic that a bag lacks, a bag with several PointCloud2 topics and no
-    ``topic``, and a ``topic`` without any bag among the inputs.
+    ``topic``, and a ``topic`` without any bag among the inputs. A bag that cannot be read is left for
+    the run, which lists it with the other scans that failed.
 
     Raises:
-        ConfigError: as above. InputFileError: a bag that cannot be read.
+        ConfigError: as above.
     """
     bags = [path for path, _ in scans if is_bag(path)]
     if topic is not None and not bags:
         raise ConfigError(f"--topic {topic}: no ROS bag among the inputs (the topic selects a bag's clouds)")
     for bag in bags:
-        bag_message_count(bag, topic)
+        _messages(bag, topic)
 
 
 def _label_ids(path: Path) -> np.ndarray:
