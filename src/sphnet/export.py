@@ -331,7 +331,7 @@ def _plain(value: Any) -> Any:
 
 
 def _resolve(checkpoint: str | os.PathLike[str]) -> str | os.PathLike[str]:
-    """A bundled model's name (``sphnet_hr128_sim``) becomes its path; anything else stays."""
+    """A bundled model's name (``sphnet_small_sim``) becomes its path; anything else stays."""
     from sphnet.weights import available_weights, bundled_weights_path
 
     if not os.path.exists(checkpoint) and str(checkpoint) in available_weights():
