@@ -25,6 +25,7 @@ import numpy as np
 
 from sphnet._io import atomic_open
 from sphnet.data.formats import read_labels
+from sphnet.data.formats.core import to_sensor_frame
 from sphnet.data.formats.rosbag import (
     bag_message_count,
     is_bag,
@@ -82,17 +83,22 @@ def segment_bag(
     progress: Any,
     *,
     topic: str | None,
-    label_ids: str,
+    ids: Any,
+    kind: str,
     ply: bool,
     png: bool,
     loop: ScoreLoop,
     labelled_bag: bool,
+    sensor_origin: Sequence[float] | None = None,
 ) -> Iterator[SegmentedFile]:
     """Segment every message of ``topic`` into ``base/<index>.*`` (module docstring), yielding each result.
 
-    ``segment_one`` writes one scan's outputs (``sphnet.inference._files._segment_one``); ``progress``
-    counts the messages. A bag that cannot be read, or a message that cannot be deserialised, is listed in
-    ``loop`` (the messages before it keep their outputs).
+    ``segment_one`` writes one scan's outputs (``sphnet.inference._files._segment_one``) with ``.label``
+    ids of ``kind`` chosen by ``ids`` (its ``_LabelIds``); ``progress`` counts the messages. Each cloud is
+    taken to the sensor frame like a file's (:func:`~sphnet.data.formats.core.to_sensor_frame`, with
+    ``sensor_origin``): a cloud far from the frame's origin (a map-frame topic) is a failed message. A bag
+    that cannot be read, or a message that cannot be deserialised, is listed in ``loop`` (the messages
+    before it keep their outputs).
     """
     stamps: list[str] = []
     written: dict[int, Path] = {}
@@ -101,12 +107,12 @@ def segment_bag(
             t0 = time.perf_counter()
 
             def read(cloud: Any = cloud, t0: float = t0) -> Any:
-                scan = cloud.scan()
+                scan = to_sensor_frame(cloud.scan(), sensor_origin)
                 return segmenter.segment_scan(scan, reading=time.perf_counter() - t0)
 
             name = Path(cloud.name)
             result = segment_one(
-                segmenter, name, base / f"{cloud.index:06d}", None, label_ids, ply, png, loop, read=read
+                segmenter, name, base / f"{cloud.index:06d}", None, ids, kind, ply, png, loop, None, read=read
             )
             if progress is not None:
                 progress.update(1)
