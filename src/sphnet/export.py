@@ -17,7 +17,8 @@ The exported network takes the network input ``input`` `[1, C, H, W]` float32 an
 (``model.input_spec.point_head``, e.g. ``sphnet_hr128``) also takes the point queries ``uv`` `[M, 2]` and
 ``features`` `[M, C]` (M points, any number) and returns ``point_logits`` `[M, K]` as well. The projection
 (points -> input, logits -> labels per point) stays in Python: ``OUT.json`` beside the export holds the
-checkpoint's ``projection.to_dict()``, the model, the taxonomy and the input and output names and shapes.
+checkpoint's ``projection.to_dict()``, the model, the taxonomy (``Taxonomy.to_dict()``: name, class names
+and colours, for any taxonomy the checkpoint was trained in) and the input and output names and shapes.
 Feeding it (:mod:`sphnet.projection`)::
 
     meta = json.load(open("model.onnx.json"))
@@ -36,7 +37,9 @@ which gives the labels of :class:`sphnet.inference.Segmenter` (its ``decoder`` c
 
 Every export but ``checkpoint`` is checked after it is written: the exported file is loaded again
 (onnxruntime for ONNX, when installed) and run on an input made from a synthetic cloud, and its outputs are
-compared with the PyTorch model's (:class:`ExportCheck`; ``OUT.json`` records the errors).
+compared with the PyTorch model's (:class:`ExportCheck`; ``OUT.json`` records the errors). An export whose
+outputs differ by more than :data:`CHECK_TOLERANCE` of the largest PyTorch output is not written: a wrong
+graph (an exporter or graph-optimiser bug) is off by the size of the logits themselves.
 """
 
 from __future__ import annotations
@@ -58,12 +61,13 @@ import torch
 from torch import nn
 
 from sphnet._io import atomic_open, check_output_file
-from sphnet.checkpoint import export_weights, load_checkpoint, model_from_checkpoint
+from sphnet.checkpoint import export_weights, load_checkpoint, model_from_checkpoint, taxonomy_from_checkpoint
 from sphnet.errors import ConfigError, OptionalDependencyError
 from sphnet.nn import PointQueries, real_arithmetic
 from sphnet.projection import Projection
 
 __all__ = [
+    "CHECK_TOLERANCE",
     "EXPORT_FORMATS",
     "METADATA_FORMAT",
     "ExportCheck",
@@ -77,6 +81,9 @@ __all__ = [
 EXPORT_FORMATS = ("checkpoint", "onnx", "torchscript", "pt2")
 #: ``format`` of the JSON written beside an export.
 METADATA_FORMAT = "sphnet-export"
+#: Largest max |exported - PyTorch| / max |PyTorch| per output that the check accepts. Measured exports
+#: differ by under 1e-6 (float32 sums in another order, tests/export/test_export_formats.py asserts 1e-5).
+CHECK_TOLERANCE = 1e-4
 
 _CELL_INPUTS = ("input",)
 _POINT_INPUTS = ("input", "uv", "features")
@@ -292,6 +299,7 @@ def export_network(
 
     Raises:
         ConfigError: an unknown format. OptionalDependencyError: ONNX without onnx/onnxscript.
+        RuntimeError: the check found outputs off by more than :data:`CHECK_TOLERANCE`.
     """
     if format not in EXPORT_FORMATS or format == "checkpoint":
         raise ConfigError(f"export format: expected one of onnx, torchscript, pt2, got {format!r}")
@@ -316,7 +324,16 @@ def export_network(
     if ran is None:
         return data, None
     names = _POINT_OUTPUTS if point_head else _CELL_OUTPUTS
-    return data, _compare(*ran, expected, names, int(probe[1].shape[0]) if point_head else None)
+    result = _compare(*ran, expected, names, int(probe[1].shape[0]) if point_head else None)
+    bad = {k: v for k, v in result.max_rel_error.items() if not v <= CHECK_TOLERANCE}
+    if bad:
+        raise RuntimeError(
+            f"export check: the {format} export of {what} run by {result.runtime} differs from PyTorch by "
+            + ", ".join(f"{k} {v:.2g}" for k, v in bad.items())
+            + f" of the largest output (accepted: {CHECK_TOLERANCE:g}); nothing was written. This is a bug "
+            "of the exporter or of sphnet's real-arithmetic path: please report it; another --format may work"
+        )
+    return data, result
 
 
 def _plain(value: Any) -> Any:
@@ -388,7 +405,7 @@ def export_model(
         "inputs": _describe(example, inputs),
         "outputs": _describe(produced, outputs),
         "projection": projection.to_dict(),
-        "taxonomy": _plain(ckpt.get("taxonomy")),
+        "taxonomy": taxonomy_from_checkpoint(ckpt).to_dict(),  # name, class names, colours [K, 3]
         "check": None if result is None else asdict(result),
     }
     with atomic_open(target, "wb") as fh:

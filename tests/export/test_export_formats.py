@@ -18,6 +18,7 @@ import torch
 from sphnet.checkpoint import load_checkpoint
 from sphnet.cli import main
 from sphnet.data.formats import read_scan
+from sphnet.data.taxonomy import Taxonomy, load_taxonomy
 from sphnet.errors import ConfigError, OptionalDependencyError
 from sphnet.export import METADATA_FORMAT, export_model, metadata_path
 from sphnet.inference import Segmenter
@@ -169,6 +170,61 @@ def test_cli_exports_and_reports_the_check(tiny_checkpoint, folder: Path, capsys
     assert main(["export", str(tiny_checkpoint()), str(folder / "plain.pt")]) == 0
     assert load_checkpoint(folder / "plain.pt")["training"] is None
     assert not metadata_path(folder / "plain.pt").exists()
+
+
+@pytest.mark.parametrize(
+    "taxonomy, format", [("three", "torchscript"), ("semantickitti19", "onnx"), ("sphnet5", "onnx")]
+)
+def test_the_metadata_carries_the_taxonomy_of_the_checkpoint(
+    tiny_checkpoint, folder: Path, taxonomy: str, format: str
+) -> None:
+    # a user's three-class taxonomy and the shipped ones: names and colours travel. The ONNX graph of a SphNet
+    # (no point head) equals PyTorch: with the transforms written as bmm chains, torch.onnx's optimiser once
+    # exported s2_fft_real wrong whenever the batch equalled the degrees, as sphnet5's 6 classes at L = 6 do
+    if format == "onnx":
+        pytest.importorskip("onnxruntime")
+    tax = (
+        Taxonomy.from_dict(
+            {
+                "name": "three",
+                "class_names": ["void", "flat", "upright"],
+                "colors": [[0, 0, 0], [9, 8, 7], [1, 2, 3]],
+            }
+        )
+        if taxonomy == "three"
+        else load_taxonomy(taxonomy)
+    )
+    k = tax.num_classes
+    ckpt = tiny_checkpoint(
+        folder / f"{taxonomy}.pt",
+        model={"name": "sphnet_tiny", "kwargs": {"num_classes": k}},
+        state_dict=create_model("sphnet_tiny", num_classes=k).state_dict(),
+        taxonomy=tax,
+    )
+    result = export_model(ckpt, folder / f"{taxonomy}.{format}", format)
+    _assert_close(result.check, ("logits",))
+    meta = json.loads(result.metadata.read_text())
+    assert meta["taxonomy"] == tax.to_dict()
+    assert Taxonomy.from_dict(meta["taxonomy"]) == tax
+    assert meta["outputs"][0]["shape"][1] == k
+
+
+def test_an_export_that_disagrees_with_pytorch_is_not_written(
+    tiny_checkpoint, folder: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sphnet.export as export
+
+    real = export._run_export
+
+    def off(*args: object) -> tuple[str, list[np.ndarray]]:  # a miscompiled graph: outputs off by 1 %
+        runtime, outputs = real(*args)
+        return runtime, [o * 1.01 for o in outputs]
+
+    monkeypatch.setattr(export, "_run_export", off)
+    out = folder / "off.ts"
+    with pytest.raises(RuntimeError, match=r"torchscript export .* differs from PyTorch by logits 0\.01"):
+        export_model(tiny_checkpoint(), out, "torchscript")
+    assert not out.exists() and not metadata_path(out).exists()
 
 
 def test_bad_format_and_missing_exporter(tiny_checkpoint, folder: Path, monkeypatch) -> None:
