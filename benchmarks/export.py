@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 
@@ -147,8 +148,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=7, help="interleaved timing rounds (default 7)")
     parser.add_argument("--models", default=",".join(MODELS), help=f"default: {','.join(MODELS)}")
+    parser.add_argument("--note", default="", help="what else ran on the machine, written under Machine")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    load_start = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         write_dataset(tmp, ["hdl64e"], scans=1, seed=1000, progress=False)
         points = open_dataset("simulated", tmp)[0].points
@@ -158,7 +161,11 @@ def main() -> None:
         print(json.dumps(row), flush=True)
         rows.append(row)
     info = machine_info()
-    write_outputs("export", _markdown(rows, info, args, len(points)), {"machine": info, "rows": rows})
+    info["load_average_start"] = " / ".join(f"{v:.2f}" for v in load_start)
+    info["load_average_end"] = " / ".join(f"{v:.2f}" for v in os.getloadavg())
+    write_outputs(
+        "export", _markdown(rows, info, args, len(points)), {"machine": info, "note": args.note, "rows": rows}
+    )
 
 
 def _markdown(rows: list[dict], info: dict, args: argparse.Namespace, n_points: int) -> str:
@@ -167,12 +174,19 @@ def _markdown(rows: list[dict], info: dict, args: argparse.Namespace, n_points: 
     lines = [
         "# ONNX export: equality and CPU inference against PyTorch",
         "",
-        f"Command: `python -m benchmarks.export --rounds {args.rounds}` "
+        f"Command: `python -m benchmarks.export --rounds {args.rounds}"
+        + (f" --models {args.models}" if args.models != ",".join(MODELS) else "")
+        + "` "
         f"(onnxruntime {onnxruntime.__version__}).",
         "",
         "Machine:",
         "",
         machine_markdown(info),
+        "",
+        "Load averages are over 1 / 5 / 15 minutes. Above the number of logical CPUs, other processes held "
+        "the cores while this ran: the seconds are then upper bounds of the idle machine's, and the ratios "
+        "between the interleaved cases (all of them hit alike) are the figures to compare."
+        + (f" This run: {args.note}" if args.note else ""),
         "",
         f"One simulated HDL-64E urban scan (seed 1000, {n_points} points) through each model's projection. "
         'Export: `sphnet.export.export_network(model, projection, "onnx")` (the network in real arithmetic: '
