@@ -3,7 +3,8 @@ line through ``sphnet.cli.main`` and the ``python`` blocks with ``exec``, in a t
 copy of ``configs/``. Only sizes shrink (:data:`SMALLER`: fewer scans, one epoch, the tiny SphNet preset in
 place of the configs' larger ones), and what a user brings is made here: a SemanticKITTI copy (simulated
 scans in its layout, sequences 00-10), a nuScenes dataroot (simulated HDL-32E scans in its tables), a
-folder of scans and a georeferenced LAS file. ``python evaluate_semantics.py`` (semantic-kitti-api, run in
+folder of scans, a georeferenced LAS file and a ROS1 bag of two PointCloud2 messages (written with rosbags,
+:mod:`rosbag_helpers`). ``python evaluate_semantics.py`` (semantic-kitti-api, run in
 its clone) is its evaluation path re-derived (:mod:`semantic_kitti_api_oracle`); ``make`` lines are what
 CI runs.
 """
@@ -122,9 +123,14 @@ def _nuscenes(root: Path, simulated: Path) -> None:
 
 
 def _users_files(folder: Path, simulated: Path) -> None:
-    """``my-scans/`` (a KITTI .bin and a PLY of simulated scans) and ``survey.las``, one scan placed at
-    :data:`SURVEY_ORIGIN` in UTM-like coordinates with zero header offsets."""
+    """``my-scans/`` (a KITTI .bin and a PLY of simulated scans), ``survey.las``, one scan placed at
+    :data:`SURVEY_ORIGIN` in UTM-like coordinates with zero header offsets, and ``run.bag``, the two scans
+    as PointCloud2 messages on ``/points``."""
     laspy = pytest.importorskip("laspy")
+    pytest.importorskip("rosbags")
+    pytest.importorskip("onnxscript")  # sphnet export --format onnx
+    from rosbag_helpers import plain_cloud, write_bag
+
     scans = sorted((simulated / "sequences" / "00" / "velodyne").glob("*.bin"))
     (folder / "my-scans").mkdir()
     shutil.copy(scans[0], folder / "my-scans" / "drive.bin")
@@ -136,6 +142,10 @@ def _users_files(folder: Path, simulated: Path) -> None:
     geo = points + SURVEY_ORIGIN
     las.x, las.y, las.z = geo[:, 0], geo[:, 1], geo[:, 2]
     las.write(str(folder / "survey.las"))
+    reads = [F.read_scan(scan) for scan in scans]
+    write_bag(
+        folder / "run.bag", [plain_cloud(r.points, r.intensity, stamp_ns=k) for k, r in enumerate(reads)]
+    )
 
 
 def _evaluate_semantics(args: list[str], folder: Path) -> None:
@@ -186,3 +196,8 @@ def test_every_readme_command_runs_as_written_in_order(
     assert len(list((tmp_path / "my-pred").glob("*.label"))) == 2
     assert (tmp_path / "survey-pred" / "survey.label").is_file()
     assert len(list((tmp_path / "nuscenes-pred").rglob("*.label"))) == 2
+    meta = json.loads((tmp_path / "small-sim.onnx.json").read_text())
+    assert meta["taxonomy"]["name"] == "sphnet5"
+    assert meta["check"] is None or meta["check"]["max_rel_error"]["logits"] <= 1e-5  # None: no onnxruntime
+    assert len(list((tmp_path / "bag-pred" / "run").glob("*.label"))) == 2
+    assert (tmp_path / "bag-pred" / "run_labelled.bag").is_file()

@@ -123,8 +123,10 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     from sphnet._io import check_output_folder
     from sphnet.evaluation import ScoreLoop
     from sphnet.inference import API_CONFIG, Segmenter, find_scans, iter_segment_files
+    from sphnet.inference._bags import check_bag_topics
 
     scans = find_scans(args.inputs, exclude=args.out, format=args.format)  # before the model loads
+    check_bag_topics(scans, args.topic)
     check_output_folder(args.out)
     segmenter = Segmenter.from_checkpoint(args.model, device=args.device, decoder=_decoder(args))
     loop = ScoreLoop(fail_fast=args.fail_fast)
@@ -137,6 +139,8 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         label_ids=args.label_ids,
         progress=not args.quiet,
         loop=loop,
+        topic=args.topic,
+        labelled_bag=args.labelled_bag,
         sensor_origin=args.sensor_origin,
     )
     raw = 0
@@ -176,13 +180,15 @@ def _cmd_segment(args: argparse.Namespace) -> int:
 
 def _add_segment(sub: argparse._SubParsersAction) -> None:
     from sphnet.data.formats import FORMATS, SCAN_EXTENSIONS
+    from sphnet.data.formats.registry import CONTAINER_SUFFIXES
 
     p = sub.add_parser("segment", help="label scan files: one .label, a coloured PLY and a PNG per scan")
     p.add_argument(
         "inputs",
         nargs="+",
         metavar="SCAN_OR_DIR",
-        help=f"scan files or folders (searched recursively for {', '.join(SCAN_EXTENSIONS)})",
+        help=f"scan files, ROS bags ({', '.join(CONTAINER_SUFFIXES)} or a ROS2 bag folder) or folders "
+        f"(searched recursively for {', '.join(SCAN_EXTENSIONS)} and bags)",
     )
     p.add_argument(
         "--model", default=None, help="checkpoint or bundled model name (default: the bundled model)"
@@ -205,6 +211,21 @@ def _add_segment(sub: argparse._SubParsersAction) -> None:
         "api's learning_map_inv; five classes: 0, 10 car, 30 person, 40 road, 50 building, 70 vegetation)",
     )
     _add_sensor_origin(p)
+    g = p.add_argument_group(
+        "ROS bags (needs sphnet[ros])",
+        "every PointCloud2 message of a bag is a scan: OUT/BAG/000000.label, ... and OUT/BAG/messages.txt",
+    )
+    g.add_argument(
+        "--topic",
+        default=None,
+        help="the PointCloud2 topic of the bags, e.g. /points (default: a bag's only PointCloud2 topic)",
+    )
+    g.add_argument(
+        "--labelled-bag",
+        action="store_true",
+        help="also write a copy of each bag with the topic TOPIC/labelled: its clouds with a uint32 "
+        "field label (OUT/BAG_labelled.bag, or the ROS2 bag folder OUT/BAG_labelled)",
+    )
     _add_decoder(p)
     _add_fail_fast(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -575,24 +596,59 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_train)
 
 
-# Each entry adds one sub-command; commands register here and nowhere else.
 def _cmd_export(args: argparse.Namespace) -> int:
-    from sphnet._io import check_output_file
-    from sphnet.checkpoint import export_weights
+    from sphnet.export import export_model
 
-    check_output_file(args.out)
-    export_weights(args.checkpoint, args.out)
-    print(f"wrote {args.out}")
+    result = export_model(args.checkpoint, args.out, args.format, check=not args.no_check)
+    if result.metadata is None:
+        print(f"wrote {result.path}")
+        return 0
+    print(f"wrote {result.path} ({result.format}) and {result.metadata}")
+    print(f"inputs {', '.join(result.inputs)}; outputs {', '.join(result.outputs)}")
+    check = result.check
+    if check is not None:
+        errors = ", ".join(
+            f"{k} {v:.2g} (relative {check.max_rel_error[k]:.2g})" for k, v in check.max_abs_error.items()
+        )
+        print(f"max |{check.runtime} - PyTorch| on a synthetic scan: {errors}")
+    elif not args.no_check:
+        print("not checked: onnxruntime is not installed (pip install onnxruntime)")
     return 0
 
 
 def _add_export(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="copy a checkpoint without its training state (for inference)")
-    p.add_argument("checkpoint", help="a checkpoint written by sphnet train, e.g. runs/small-sim/best.pt")
-    p.add_argument("out", help="where to write the inference-only checkpoint")
+    from sphnet.export import EXPORT_FORMATS
+
+    p = sub.add_parser(
+        "export",
+        help="write a checkpoint for inference: an inference-only checkpoint (default), ONNX, TorchScript "
+        "or a torch.export program",
+    )
+    p.add_argument(
+        "checkpoint",
+        help="a checkpoint written by sphnet train (e.g. runs/small-sim/best.pt) or a bundled model's name",
+    )
+    p.add_argument(
+        "out",
+        help="the file to write; every format but checkpoint also writes OUT.json (the projection that "
+        "turns points into the network input and logits into labels, input and output names)",
+    )
+    p.add_argument(
+        "--format",
+        choices=EXPORT_FORMATS,
+        default="checkpoint",
+        help="checkpoint (default: without the training state), onnx (needs sphnet[onnx]), torchscript "
+        "(torch.jit) or pt2 (torch.export)",
+    )
+    p.add_argument(
+        "--no-check",
+        action="store_true",
+        help="do not run the written export against PyTorch on a synthetic scan",
+    )
     p.set_defaults(func=_cmd_export)
 
 
+# Each entry adds one sub-command; commands register here and nowhere else.
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_demo,
     _add_simulate,

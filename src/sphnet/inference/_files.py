@@ -18,7 +18,8 @@ ids are raw SemanticKITTI ids the api's dataset config for the taxonomy is writt
 ``OUT/semantic-kitti-api.yaml`` (:data:`API_CONFIG`; pass it as the api's ``--datacfg``; every split lists
 the sequences under ``OUT/sequences``). Another scan found under a folder ``D`` goes to ``OUT/<path relative
 to D without its suffix>.*``, so sequences of a dataset keep apart; a scan named on the command line goes to
-``OUT/<stem>.*``.
+``OUT/<stem>.*``. A ROS bag is one entry with the stem of a file, and each message of its topic a scan
+(:mod:`sphnet.inference._bags`).
 
 The outputs of one scan are committed together (:func:`sphnet._io.atomic_files`): a scan has its complete
 set of files or none (an output this run does not write, e.g. ``png=False``, is removed from an earlier
@@ -31,7 +32,7 @@ below such a folder for scans.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -57,10 +58,12 @@ from sphnet.data.formats import (
     write_kitti_label,
     write_ply,
 )
+from sphnet.data.formats.rosbag import is_bag
 from sphnet.data.taxonomy import LabelMap, Taxonomy, load_label_map, semantic_kitti_api_config
 from sphnet.errors import ConfigError, InputFileError, LabelMapError, UnknownFormatError
 from sphnet.evaluation.score import SCAN_ERRORS, InferenceTimings, ScoreLoop
-from sphnet.inference._segmenter import Segmenter
+from sphnet.inference._bags import count_scans, segment_bag
+from sphnet.inference._segmenter import ScanPrediction, Segmenter
 from sphnet.viz import save_prediction_png
 
 __all__ = [
@@ -140,8 +143,10 @@ def _folder_scans(folder: Path, skip: str | None) -> list[Path]:
             ):
                 continue
             kept.append(d)
-        dirs[:] = kept
-        files += [f for f in (Path(here, n) for n in names) if _is_scan_file(f)]
+        bags = [d for d in kept if is_bag(Path(here, d))]  # a ROS2 bag folder is one entry, not searched
+        dirs[:] = [d for d in kept if d not in bags]
+        found = (Path(here, n) for n in [*names, *bags])
+        files += [f for f in found if _is_scan_file(f) or (is_bag(f) and not f.name.startswith("."))]
     return sorted(files)
 
 
@@ -179,7 +184,7 @@ def find_scans(
     found: list[tuple[Path, Path]] = []
     for entry in inputs:
         p = Path(entry)
-        if p.is_dir():
+        if p.is_dir() and not is_bag(p):
             if skip is not None and _is_below(os.path.realpath(p), skip):
                 raise ConfigError(
                     f"the output folder {exclude} is the input folder {p} or holds it; choose another --out"
@@ -188,8 +193,8 @@ def find_scans(
             if not files:
                 raise InputFileError(p, f"folder holds no scan files ({', '.join(SCAN_EXTENSIONS)})")
             found += [(f, kitti_layout_stem(f) or f.relative_to(p).parent / scan_stem(f)) for f in files]
-        elif p.is_file():
-            if format is None:
+        elif p.is_file() or is_bag(p):
+            if format is None and not is_bag(p):
                 detect_format(p)
             found.append((p, Path(scan_stem(p))))
         elif p.is_symlink():
@@ -288,6 +293,8 @@ def iter_segment_files(
     png: bool = True,
     progress: bool = False,
     loop: ScoreLoop | None = None,
+    topic: str | None = None,
+    labelled_bag: bool = False,
     sensor_origin: Sequence[float] | None = None,
 ) -> Iterator[SegmentedFile]:
     """:func:`segment_files`, yielding each result as soon as its files are written (the api config after
@@ -298,14 +305,34 @@ def iter_segment_files(
     scans = find_scans(inputs, exclude=out_dir, format=format)
     bar = None
     if progress:
-        from tqdm import tqdm
+        from sphnet._progress import Progress
 
-        bar = tqdm(total=len(scans), desc="segment", unit="scan", leave=False, disable=None)
+        bar = Progress(total=count_scans(scans, topic), desc="segment")
     try:
         with folder_lock(out_dir, "sphnet segment") as lock:
             recover_folder(out_dir, recursive=True)
             kitti_raw = False
             for scan_path, rel in scans:
+                if is_bag(scan_path):  # a scan per message
+                    bag = segment_bag(
+                        segmenter,
+                        scan_path,
+                        out_dir / rel,
+                        _segment_one,
+                        bar,
+                        topic=topic,
+                        ids=ids,
+                        kind=ids.kind(rel),
+                        ply=ply,
+                        png=png,
+                        loop=loop,
+                        labelled_bag=labelled_bag,
+                        sensor_origin=sensor_origin,
+                    )
+                    for written in bag:
+                        lock.keep()
+                        yield written
+                    continue
                 written = _segment_one(
                     segmenter,
                     scan_path,
@@ -342,9 +369,13 @@ def _segment_one(
     png: bool,
     loop: ScoreLoop,
     sensor_origin: Sequence[float] | None,
+    read: Callable[[], ScanPrediction] | None = None,
 ) -> SegmentedFile | None:
     """Segment one scan and commit its outputs together (``.label`` ids of ``kind``); None when it failed
-    (listed in ``loop``)."""
+    (listed in ``loop``).
+
+    ``read`` reads and segments the scan when it is not a file of its own (a bag message).
+    """
     label_path = base.with_name(base.name + ".label")
     ply_path = base.with_name(base.name + ".ply")
     png_path = base.with_name(base.name + ".png")
@@ -355,7 +386,9 @@ def _segment_one(
             "folder so that it is not overwritten"
         )
     try:
-        result = segmenter.segment_file(scan_path, format, sensor_origin=sensor_origin)
+        result = (
+            segmenter.segment_file(scan_path, format, sensor_origin=sensor_origin) if read is None else read()
+        )
     except SCAN_ERRORS as err:
         loop.fail(err, str(scan_path))
         return None
@@ -417,6 +450,8 @@ def segment_files(
     png: bool = True,
     progress: bool = False,
     loop: ScoreLoop | None = None,
+    topic: str | None = None,
+    labelled_bag: bool = False,
     sensor_origin: Sequence[float] | None = None,
 ) -> list[SegmentedFile]:
     """Segment every scan of ``inputs`` (files, or folders searched recursively) into ``out``.
@@ -428,10 +463,12 @@ def segment_files(
         format: point format for every file (``formats.FORMATS``); from each extension when None.
         label_ids: ``"auto"``, ``"class"``, ``"sphnet5"`` or ``"semantickitti"`` (see the module).
         ply, png: also write the coloured PLY / the PNG of the grid.
-        progress: tqdm bar on stderr.
+        progress: report progress on stderr (:mod:`sphnet._progress`: a bar on a terminal, else lines).
         loop: counts, summed timings and failures of the run; with ``ScoreLoop(fail_fast=False)`` a scan
             that cannot be read or segmented is listed in ``loop.failures`` and the others are segmented
             (default: the first such scan raises its error).
+        topic: the PointCloud2 topic of ROS bags among the inputs (None: a bag's only one).
+        labelled_bag: also write a copy of each bag with the labelled clouds (:mod:`sphnet.inference._bags`).
         sensor_origin: the sensor's position X, Y, Z in the files' coordinates (georeferenced scans);
             None: each file's origin (:func:`sphnet.data.formats.core.to_sensor_frame`).
 
@@ -452,6 +489,8 @@ def segment_files(
             png=png,
             progress=progress,
             loop=loop,
+            topic=topic,
+            labelled_bag=labelled_bag,
             sensor_origin=sensor_origin,
         )
     )
