@@ -57,9 +57,9 @@ def train_case(preset: str, batch: int, steps: int) -> dict[str, float]:
         grids, targets = [], []
         for path in _scans(Path(tmp), batch):
             scan = read_scan(path)
-            sample = projection(scan.points, torch.from_numpy(label_map.map(scan.labels).astype(np.int64)))
-            grids.append(sample.grid)
-            targets.append(sample.cell_labels)
+            encoded = projection.encode(scan.points, label_map.map(scan.labels).astype(np.int64))
+            grids.append(encoded.input)
+            targets.append(encoded.target)
     x, y = torch.stack(grids), torch.stack(targets)
     loss_fn = SegmentationLoss()
     opt = torch.optim.SGD(model.parameters(), lr=5e-3, momentum=0.9, nesterov=True, weight_decay=1e-4)

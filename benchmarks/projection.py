@@ -26,9 +26,8 @@ from benchmarks._common import cpu_model, timed
 from sphnet._io import atomic_open
 from sphnet.projection import (
     KnnParameters,
-    back_project_labels,
+    SphericalProjection,
     grid_directions,
-    grid_to_points,
     points_to_grid,
 )
 
@@ -99,28 +98,27 @@ def main() -> None:
     verdicts = []
     for b in BANDWIDTHS:
         sample = points_to_grid(points, b, labels=labels)
+        projection = SphericalProjection(b)
+        encoded = projection.encode(points, labels)
         logits = torch.randn(NUM_CLASSES, 2 * b, 2 * b, generator=torch.Generator().manual_seed(b))
-        cell_labels = logits.argmax(0)
         lost = int((~sample.won_cell).sum())
         occupied = int(sample.occupancy.sum())
         measurements = [
             ("sampling (points -> grid)", lambda b=b: points_to_grid(points, b), True),
             ("sampling with labels", lambda b=b: points_to_grid(points, b, labels=labels), True),
             (
-                "back-projection: cell labels -> points",
-                lambda s=sample, c=cell_labels: grid_to_points(c, s.cell_index),
+                "encode (the projection contract: grid, targets, per-point fields)",
+                lambda p=projection: p.encode(points, labels),
                 True,
             ),
             (
-                "back-projection: logits [6, 2b, 2b] -> labels (argmax)",
-                lambda s=sample, lg=logits: back_project_labels(s, lg),
+                "back-projection: logits [6, 2b, 2b] -> labels (argmax, `decode`)",
+                lambda p=projection, e=encoded, lg=logits: p.decode(e, lg, method="cell"),
                 True,
             ),
             (
-                f"kNN refinement of the {lost:,} points that lost their cell (k 5, 5x5, sigma 1, cutoff 1 m)",
-                lambda s=sample, c=cell_labels: back_project_labels(
-                    s, c, knn=KnnParameters(), num_classes=NUM_CLASSES
-                ),
+                f"`decode` + kNN refinement of the {lost:,} points that lost their cell (k 5, 5x5, 1 m)",
+                lambda p=projection, e=encoded, lg=logits: p.decode(e, lg, method="knn", knn=KnnParameters()),
                 False,
             ),
         ]

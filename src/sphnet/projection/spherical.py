@@ -177,7 +177,7 @@ class _BinTables:
 
 @tensor_cache(maxsize=32)
 def _bin_tables(b: int, device: torch.device) -> _BinTables:
-    """Edge tables for the binning of :func:`_cells_and_ranges`, built in float64.
+    """Edge tables for the binning of :func:`_cells_ranges_and_coordinates`, built in float64.
 
     Pseudo-angles, computed from the point with correctly rounded operations only:
       t_beta = z / (|z| + rho) in [-1, 1], strictly decreasing in beta, |dt/dbeta| >= 1/2;
@@ -239,8 +239,11 @@ def _bin_tables(b: int, device: torch.device) -> _BinTables:
     )
 
 
-def _cells_and_ranges(points: torch.Tensor, b: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Flat cell index `[N]` int64 and range `[N]` float32 of validated float32 points `[N, 3]`."""
+def _cells_ranges_and_coordinates(
+    points: torch.Tensor, b: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Flat cell index `[N]` int64, range `[N]` float32 and continuous grid coordinates `[N, 2]` float32
+    (:func:`_grid_coordinates`) of validated float32 points `[N, 3]`."""
     # Contiguous coordinate rows: elementwise ops on strided views are several times slower, and on the
     # CPU numpy's transposing copy is faster than torch's.
     if points.device.type == "cpu":
@@ -271,7 +274,7 @@ def _cells_and_ranges(points: torch.Tensor, b: int) -> tuple[torch.Tensor, torch
     alpha_idx = tab.alpha_below.index_select(0, step).add_(jump)
     if float(rho.amin()) == 0:  # on the z axis alpha = atan2(0, 0) = 0
         alpha_idx = torch.where(rho > 0, alpha_idx, 0)
-    return beta_idx.mul_(2 * b).add_(alpha_idx).to(torch.int64), r
+    return beta_idx.mul_(2 * b).add_(alpha_idx).to(torch.int64), r, _grid_coordinates(x, y, z, rho, b)
 
 
 def _closest_per_cell(
@@ -290,14 +293,16 @@ def _closest_per_cell(
     return winner.masked_fill_(winner == _INDEX_MASK, -1)
 
 
-def _grid_coordinates(points: torch.Tensor, b: int) -> torch.Tensor:
-    """Continuous (row, column) `[N, 2]` float32 of validated points `[N, 3]` on the grid of bandwidth b.
+def _grid_coordinates(
+    x: torch.Tensor, y: torch.Tensor, z: torch.Tensor, rho: torch.Tensor, b: int
+) -> torch.Tensor:
+    """Continuous (row, column) `[N, 2]` float32 on the grid of bandwidth b of the points with coordinate
+    rows x, y, z `[N]` and rho = sqrt(x^2 + y^2).
 
     row = beta 2b / pi - 1/2 in [-1/2, 2b - 1/2], column = (alpha mod 2 pi) 2b / (2 pi) in [0, 2b): the
     cell centres (beta_j, alpha_k) sit at integer coordinates (j, k).
     """
-    x, y, z = points.unbind(dim=1)
-    beta = torch.atan2(torch.sqrt(x * x + y * y), z)
+    beta = torch.atan2(rho, z)
     alpha = torch.atan2(y, x).remainder(2 * math.pi)
     return torch.stack([beta * (2 * b / math.pi) - 0.5, alpha * (b / math.pi)], dim=1)
 
@@ -383,11 +388,10 @@ def points_to_grid(
     pts = _as_points(points)
     lab = None if labels is None else check_labels(labels, pts.shape[0], pts.device)
     max_range = check_max_range(max_range)
-    cell, r = _cells_and_ranges(pts, b)
+    cell, r, uv = _cells_ranges_and_coordinates(pts, b)
     in_range = r <= max_range
     winner = _closest_per_cell(cell, r, (2 * b) ** 2, in_range)
     r = r.clamp_max(max_range)
-    uv = _grid_coordinates(pts, b)
     return _assemble(b, cell, r, uv, winner, in_range, lab, normalization, max_label_range)
 
 
