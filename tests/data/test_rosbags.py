@@ -12,7 +12,6 @@ import pytest
 pytest.importorskip("rosbags")
 
 from rosbag_helpers import odd_cloud, plain_cloud, write_bag
-
 from sphnet.cli import main
 from sphnet.data.formats import read_labels, read_scan
 from sphnet.data.formats.rosbag import (
