@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The main job: simulate a seen sensor, an unseen one and a tilted mount, segment them with the bundled
+# The main job: simulate a seen sensor, an unseen one, a tilted mount and a front-90 deg crop, segment them with the bundled
 # model, print per-point mIoU, write PLY and PNG results to ./demo-out.
 demo: install
 	$(VENV)/bin/sphnet demo --out demo-out

@@ -86,8 +86,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
-        help="segment simulated scans of a seen sensor, an unseen one and a tilted "
-        "mount with the bundled model; print per-point mIoU",
+        help="segment simulated scans of a seen sensor, an unseen one, a tilted mount and a front-90 deg "
+        "crop with the bundled model; print per-point mIoU, write pictures",
     )
     p.add_argument(
         "--out", default="demo-out", help="output folder for PLY, PNG and metrics (default: demo-out)"
