@@ -266,3 +266,14 @@ def test_a_bundled_model_loads_by_its_name() -> None:
     assert segmenter.source == str(bundled_weights_path("sphnet_small_sim"))
     with pytest.raises(CheckpointError, match="not found"):
         Segmenter.from_checkpoint("no_such_model")
+
+
+def test_describe_names_a_bundled_model_by_name_and_other_checkpoints_by_path(tmp_path: Path) -> None:
+    import shutil
+
+    bundled = Segmenter.from_checkpoint("sphnet_small_sim").describe()
+    assert "from the bundled model sphnet_small_sim on " in bundled
+    assert str(bundled_weights_path("sphnet_small_sim").parent) not in bundled
+    copy = tmp_path / "sphnet_small_sim.pt"  # the same name outside the package is the user's file
+    shutil.copyfile(bundled_weights_path("sphnet_small_sim"), copy)
+    assert f"from {copy} on " in Segmenter.from_checkpoint(copy).describe()

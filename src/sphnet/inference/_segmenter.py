@@ -163,13 +163,18 @@ class Segmenter:
         return tuple(self.checkpoint.get("sensors") or ())
 
     def describe(self) -> str:
-        """One line: model name, input geometry, taxonomy, source."""
+        """One line: model name, input geometry, taxonomy, source (a bundled model by its name)."""
+        from sphnet.weights import available_weights, bundled_weights_path
+
         spec = self.checkpoint.get("model") or {}
         name = spec.get("name", type(self.model).__name__) if isinstance(spec, Mapping) else "model"
-        return (
-            f"{name} ({self.projection.describe()}; taxonomy {self.taxonomy.name}) "
-            f"from {self.source or 'memory'} on {self.device}"
-        )
+        source = self.source or "memory"
+        stem = os.path.splitext(os.path.basename(source))[0]
+        bundled = stem in available_weights() and os.path.isfile(source)
+        if bundled and os.path.samefile(source, bundled_weights_path(stem)):
+            source = f"the bundled model {stem}"  # reports then carry no path of this machine
+        geometry = f"{self.projection.describe()}; taxonomy {self.taxonomy.name}"
+        return f"{name} ({geometry}) from {source} on {self.device}"
 
     # ------------------------------------------------------------------------------------------------
     def segment(self, points: np.ndarray | torch.Tensor) -> np.ndarray:
