@@ -168,15 +168,14 @@ def point_range_view(
     """RGB `[height, width, 3]` uint8: every point at its direction on a range image spanning the cloud's
     own elevations (lidar-bonnetal's row and column formulas, :mod:`sphnet.projection.range_image`), the
     pixel taking the class colour of its closest point; white where no point falls."""
+    from sphnet.data.transforms import elevation_deg
     from sphnet.projection.range_image import project_points
 
     pts = np.asarray(points, dtype=np.float32)
     labels = np.asarray(labels, dtype=np.int64)
     if pts.ndim != 2 or pts.shape[1] != 3 or labels.shape != (len(pts),):
         raise InputArrayError(f"points / labels: expected [N, 3] and [N], got {pts.shape} and {labels.shape}")
-    elevation = np.degrees(
-        np.arcsin(np.clip(pts[:, 2] / np.maximum(np.linalg.norm(pts, axis=1), 1e-9), -1, 1))
-    )
+    elevation = elevation_deg(pts)
     up, down = float(np.max(elevation)) + 0.1, float(np.min(elevation)) - 0.1
     image = project_points(pts, height=height, width=width, fov_up_deg=up, fov_down_deg=down, labels=labels)
     return class_image(image.labels.numpy(), image.mask.numpy(), taxonomy)

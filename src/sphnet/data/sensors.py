@@ -385,15 +385,20 @@ def scan_sensors_text(sensors: Sequence[ScanSensor]) -> str:
     return head + body
 
 
+def _load_yaml(path: Path, what: str) -> Any:
+    """The YAML document of ``path``; InputFileError naming the file when it is missing or unreadable."""
+    try:
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputFileError(path, f"{what} not found") from None
+    except (OSError, yaml.YAMLError) as err:
+        raise InputFileError(path, f"{what} cannot be read as YAML ({err})") from None
+
+
 def read_scan_sensors(path: str | os.PathLike[str]) -> tuple[ScanSensor, ...]:
     """Parse a scan's ``sensors/XXXXXX.yaml`` (see :func:`scan_sensors_text`); errors name the file."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputFileError(path, "per-scan sensor record not found") from None
-    except (OSError, yaml.YAMLError) as err:
-        raise InputFileError(path, f"per-scan sensor record cannot be read as YAML ({err})") from None
+    data = _load_yaml(path, "per-scan sensor record")
     entries = data.get("sensors") if isinstance(data, dict) else None
     if not isinstance(entries, list) or not entries:
         raise InputFileError(path, "expected a mapping with a non-empty 'sensors' list")
@@ -421,12 +426,7 @@ def read_sensor_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
     path = Path(path)
     if path.is_dir():
         path = path / "sensor.yaml"
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputFileError(path, "sensor.yaml not found") from None
-    except (OSError, yaml.YAMLError) as err:
-        raise InputFileError(path, f"sensor.yaml cannot be read as YAML ({err})") from None
+    data = _load_yaml(path, "sensor.yaml")
     if not isinstance(data, dict) or not isinstance(data.get("sensor"), str) or not data["sensor"]:
         raise InputFileError(path, "sensor.yaml must be a mapping with a 'sensor: <profile name>' entry")
     if not isinstance(data.get("mount", {}), dict):

@@ -219,6 +219,16 @@ def available_taxonomies() -> list[str]:
     return sorted(p.name[:-5] for p in _shipped("taxonomies").iterdir() if p.name.endswith(".yaml"))
 
 
+def _read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of a user's ``what`` file; LabelMapError naming the file if missing or unreadable."""
+    if not path.is_file():
+        raise LabelMapError(f"{path}: {what} file does not exist")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise LabelMapError(f"{path}: {what} cannot be read ({err})") from None
+
+
 def _read_yaml(text: str, source: str, what: str) -> dict[str, Any]:
     try:
         doc = yaml.safe_load(text)
@@ -284,13 +294,7 @@ def load_taxonomy(name_or_path: str | os.PathLike[str] | Taxonomy | None = None)
     text = DEFAULT_TAXONOMY if name_or_path is None else str(name_or_path)
     if _is_path(text):
         path = Path(text)
-        if not path.is_file():
-            raise LabelMapError(f"{path}: taxonomy file does not exist")
-        try:
-            body = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as err:
-            raise LabelMapError(f"{path}: taxonomy cannot be read ({err})") from None
-        return _parse_taxonomy(body, source=str(path), fallback_name=path.stem)
+        return _parse_taxonomy(_read_text(path, "taxonomy"), source=str(path), fallback_name=path.stem)
     key = text.strip().lower()
     if key in _TAXONOMIES:
         return _TAXONOMIES[key]
@@ -562,12 +566,7 @@ def load_label_map(
     text_name = str(name_or_path)
     path = Path(text_name)
     if text_name.endswith((".yaml", ".yml")) or path.is_file():
-        if not path.is_file():
-            raise LabelMapError(f"{path}: label map file does not exist")
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as err:
-            raise LabelMapError(f"{path}: label map cannot be read ({err})") from err
+        text = _read_text(path, "label map")
         return _parse_label_map(text, source=str(path), fallback_name=path.stem, taxonomy=wanted)
     target = SPHNET5 if wanted is None else wanted
     key = text_name.strip().lower()
