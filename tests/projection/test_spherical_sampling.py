@@ -236,9 +236,9 @@ def test_cuda_result_equals_cpu_result() -> None:
     rng = np.random.default_rng(5)
     points = torch.from_numpy(_random_cloud(rng, 200_000, scale=80.0))
     labels = torch.from_numpy(rng.integers(0, 6, 200_000))
-    for b in (10, 50, 100):
-        cpu = points_to_grid(points, b, labels=labels)
-        gpu = points_to_grid(points.cuda(), b, labels=labels.cuda())
+    for b, spread in ((10, False), (50, True), (100, False), (100, True)):
+        cpu = points_to_grid(points, b, labels=labels, spread=spread)
+        gpu = points_to_grid(points.cuda(), b, labels=labels.cuda(), spread=spread)
         for field in (
             "grid",
             "cell_index",

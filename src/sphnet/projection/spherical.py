@@ -23,6 +23,14 @@ t_alpha = y / copysign(|x| + |y|, x) per half plane; a lookup table on t names t
 comparison with that edge's tabulated t decides between the two bins beside it (bucketing by t, accurate to
 about 1e-7 rad). The closest point per cell is one scatter-amin of an int64 key (float32 range bits, point
 index), which also breaks ties by index. Cost O(N + (2b)^2), no sorting.
+
+Optional depth-spread channel (``channels=("range", "spread")``): grid channel 2 holds s / (s + 1 m) with
+s = max r - min r over the cell's points within the maximum range, 0 in empty cells. The closest point alone
+hides what separates porous vegetation from a wall or a fence: foliage returns scatter in depth along a ray
+(a median spread of 1.6 m in the simulated HDL-64E vegetation cells at bandwidth 128, 0.9 m in the real
+SemanticKITTI frames), solid surfaces' returns do not (0.2 / 0.3 m). The squashing uses + and / only, so this
+channel too is the same on every device. A point's own value of the channel (``Encoded.point_input``) is its
+depth behind its cell's winner, d / (d + 1 m).
 """
 
 from __future__ import annotations
@@ -64,6 +72,12 @@ _INDEX_BITS = 31  # low bits of the per-cell key hold the point index, so N < 2^
 _INDEX_MASK = (1 << _INDEX_BITS) - 1
 _EMPTY_KEY = torch.iinfo(torch.int64).max
 
+SPHERE_CHANNELS = ("range", "spread")
+"""Channel names of the sphere's input: ``range`` (the closest point's range, followed by the occupancy
+channel) is always there, ``spread`` (the cell's depth spread, module docstring) is optional."""
+SPREAD_SCALE_M = 1.0
+"""Metres of depth at which the squashed spread s / (s + scale) reaches 1/2."""
+
 
 @dataclass(frozen=True)
 class SphericalSample:
@@ -71,7 +85,7 @@ class SphericalSample:
 
     Attributes:
         bandwidth: b.
-        grid: `[2, 2b, 2b]` float32 (normalised range, occupancy) over (beta, alpha).
+        grid: `[C, 2b, 2b]` float32 (normalised range, occupancy[, squashed depth spread]) over (beta, alpha).
         cell_index: `[N]` int64 flat cell of every point, beta_idx * 2b + alpha_idx.
         cell_winner: `[(2b)^2]` int64 index of the point that won each cell, -1 if empty.
         won_cell: `[N]` bool, the point won its cell.
@@ -127,6 +141,17 @@ def _check_max_label_range(max_label_range: float | None) -> float | None:
             f"max_label_range: expected a positive number of metres or None, got {max_label_range!r}"
         )
     return float(max_label_range)
+
+
+def _check_sphere_channels(channels: object) -> tuple[str, ...]:
+    """The channel names as a tuple: ``range`` first, then optionally ``spread`` (:data:`SPHERE_CHANNELS`)."""
+    names = tuple(channels) if isinstance(channels, list | tuple) else None
+    if names not in (("range",), SPHERE_CHANNELS):
+        raise ConfigError(
+            "sphere channels (config key 'projection.channels'): expected ['range'] (range and occupancy) "
+            f"or ['range', 'spread'] (and the depth spread), got {channels!r}"
+        )
+    return names
 
 
 def _as_points(points: object, name: str = "points") -> torch.Tensor:
@@ -317,6 +342,7 @@ def _assemble(
     labels: torch.Tensor | None,
     normalization: RangeNormalization,
     max_label_range: float | None,
+    spread: bool = False,
 ) -> SphericalSample:
     """Grid, cell ranges and labels of one cloud from its cells, ranges and winners."""
     n_cells = (2 * b) ** 2
@@ -326,9 +352,14 @@ def _assemble(
     winners = winner.index_select(0, occupied)  # [M] point indices
     winner_range = r.index_select(0, winners)  # [M]
     cell_range = torch.zeros(n_cells, device=device).index_copy_(0, occupied, winner_range)
-    grid = torch.zeros((2, n_cells), device=device)
+    grid = torch.zeros((3 if spread else 2, n_cells), device=device)
     grid[0].index_copy_(0, occupied, normalization.apply(winner_range))
     grid[1].index_fill_(0, occupied, 1.0)
+    if spread:  # ranges of eligible points are positive, so 0 is a neutral start of the maximum
+        far = torch.zeros(n_cells, device=device).scatter_reduce_(
+            0, cell, torch.where(in_range, r, 0.0), reduce="amax", include_self=True
+        )
+        grid[2].index_copy_(0, occupied, squash_depth(far.index_select(0, occupied) - winner_range))
     won = torch.zeros(cell.numel(), dtype=torch.bool, device=device).index_fill_(0, winners, True)
     cell_labels = None
     if labels is not None:
@@ -339,7 +370,7 @@ def _assemble(
         cell_labels = cell_labels.index_copy_(0, occupied, winner_label).reshape(2 * b, 2 * b)
     return SphericalSample(
         bandwidth=b,
-        grid=grid.reshape(2, 2 * b, 2 * b),
+        grid=grid.reshape(-1, 2 * b, 2 * b),
         cell_index=cell,
         cell_winner=winner,
         won_cell=won,
@@ -352,6 +383,11 @@ def _assemble(
     )
 
 
+def squash_depth(depth_m: torch.Tensor) -> torch.Tensor:
+    """d / (d + 1 m) of depths d >= 0 in metres: 0 at 0, 1/2 at 1 m, always below 1 (module docstring)."""
+    return depth_m / (depth_m + SPREAD_SCALE_M)
+
+
 def points_to_grid(
     points: torch.Tensor | np.ndarray,
     bandwidth: int,
@@ -360,11 +396,13 @@ def points_to_grid(
     normalization: RangeNormalization | None = None,
     max_label_range: float | None = DEFAULT_MAX_LABEL_RANGE,
     max_range: float = DEFAULT_MAX_RANGE,
+    spread: bool = False,
 ) -> SphericalSample:
     """Bin a cloud onto the SOFT grid of bandwidth b; the closest point wins each cell (module docstring).
 
     grid[0, j, k] = (r_w - mean) / std and grid[1, j, k] = 1 for the winner w of cell (j, k), both 0 if empty,
-    where r_w = min over points p in cell (j, k) of |p|.
+    where r_w = min over points p in cell (j, k) of |p|; with ``spread``, grid[2, j, k] = s / (s + 1 m) with
+    s = max over the cell's points p within ``max_range`` of |p|, minus r_w.
 
     Args:
         points: `[N, 3]` (x, y, z) in metres, numpy or torch (torch keeps its device).
@@ -374,9 +412,10 @@ def points_to_grid(
         max_label_range: winners farther than this (metres) label their cell 0; None keeps every label.
         max_range: points farther than this (metres) are no measurements: they win no cell and their
             range is clamped to it (one 1e5 m return must not change a spectral network's whole input).
+        spread: add the depth-spread channel grid[2].
 
     Returns:
-        :class:`SphericalSample` (grid `[2, 2b, 2b]`, cell_index `[N]`, cell_winner `[(2b)^2]`, ...).
+        :class:`SphericalSample` (grid `[2 or 3, 2b, 2b]`, cell_index `[N]`, cell_winner `[(2b)^2]`, ...).
 
     Raises:
         InputArrayError: wrong shape or dtype, empty cloud, points at the origin or NaN.
@@ -392,7 +431,7 @@ def points_to_grid(
     in_range = r <= max_range
     winner = _closest_per_cell(cell, r, (2 * b) ** 2, in_range)
     r = r.clamp_max(max_range)
-    return _assemble(b, cell, r, uv, winner, in_range, lab, normalization, max_label_range)
+    return _assemble(b, cell, r, uv, winner, in_range, lab, normalization, max_label_range, spread)
 
 
 def grid_directions(bandwidth: int) -> torch.Tensor:
@@ -409,7 +448,8 @@ class SphericalProjection(SharedDecode):
     """The sphere: clouds on the SOFT grid of bandwidth b with a fixed range normalisation and label range.
 
     ``encode(points, labels)`` bins the cloud (:func:`points_to_grid`) into an :class:`Encoded` with input
-    `[2, 2b, 2b]` (normalised range, occupancy); ``decode`` (:class:`SharedDecode`) gives every point its
+    `[C, 2b, 2b]` (normalised range, occupancy, and with ``channels=("range", "spread")`` the squashed depth
+    spread: C = 3); ``decode`` (:class:`SharedDecode`) gives every point its
     cell's class, and with kNN re-labels the points that lost their cell to a closer one.
     """
 
@@ -422,22 +462,29 @@ class SphericalProjection(SharedDecode):
         normalization: RangeNormalization | None = None,
         max_label_range: float | None = DEFAULT_MAX_LABEL_RANGE,
         max_range: float = DEFAULT_MAX_RANGE,
+        channels: Sequence[str] = ("range",),
     ) -> None:
         self.bandwidth = _check_bandwidth(bandwidth)
         self.normalization = RangeNormalization() if normalization is None else normalization
         self.max_label_range = _check_max_label_range(max_label_range)
         self.max_range = check_max_range(max_range)
+        self.channels = _check_sphere_channels(channels)
 
     def __repr__(self) -> str:
         return (
             f"SphericalProjection(bandwidth={self.bandwidth}, normalization={self.normalization}, "
-            f"max_label_range={self.max_label_range}, max_range={self.max_range})"
+            f"max_label_range={self.max_label_range}, max_range={self.max_range}, channels={self.channels})"
         )
 
     @property
+    def spread(self) -> bool:
+        """The input holds the depth-spread channel."""
+        return "spread" in self.channels
+
+    @property
     def in_channels(self) -> int:
-        """2: normalised range and occupancy."""
-        return 2
+        """2 (normalised range, occupancy), 3 with the depth spread."""
+        return 3 if self.spread else 2
 
     @property
     def axes(self) -> ImageAxes:
@@ -469,8 +516,13 @@ class SphericalProjection(SharedDecode):
             normalization=self.normalization,
             max_label_range=self.max_label_range,
             max_range=self.max_range,
+            spread=self.spread,
         )
         r = sample.point_range
+        own = [self.normalization.apply(r), torch.ones_like(r)]
+        if self.spread:  # a point's own spread: its depth behind its cell's winner (0 beyond the range)
+            behind = r - sample.cell_range.reshape(-1).index_select(0, sample.cell_index)
+            own.append(squash_depth(torch.where(sample.point_in_range, behind, 0.0)))
         return Encoded(
             input=sample.grid,
             target=sample.cell_labels,
@@ -480,13 +532,13 @@ class SphericalProjection(SharedDecode):
             won_cell=sample.won_cell,
             point_range=r,
             point_uv=sample.point_uv,
-            point_input=torch.stack([self.normalization.apply(r), torch.ones_like(r)], dim=1),
+            point_input=torch.stack(own, dim=1),
             point_target=sample.point_labels,
             point_in_range=sample.point_in_range,
         )
 
     def check_input_spec(self, spec: InputSpec) -> None:
-        """ConfigError unless ``spec`` reads the sphere at this bandwidth with 2 channels."""
+        """ConfigError unless ``spec`` reads the sphere at this bandwidth with this projection's channels."""
         if spec.kind != self.kind or spec.in_channels != self.in_channels or spec.bandwidth != self.bandwidth:
             raise ConfigError(
                 f"projection: the network reads {spec.kind} inputs with {spec.in_channels} channels at "
@@ -496,47 +548,53 @@ class SphericalProjection(SharedDecode):
 
     def with_range_normalization(self, normalization: RangeNormalization) -> SphericalProjection:
         """A copy normalising the range channel with ``normalization``."""
-        return SphericalProjection(self.bandwidth, normalization, self.max_label_range, self.max_range)
+        return SphericalProjection(
+            self.bandwidth, normalization, self.max_label_range, self.max_range, self.channels
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict for checkpoints: kind, bandwidth, normalization, max_label_range, max_range."""
+        """Plain dict for checkpoints: kind, bandwidth, normalization, max_label_range, max_range and
+        channels."""
         return {
             "kind": self.kind,
             "bandwidth": self.bandwidth,
             "normalization": self.normalization.to_dict(),
             "max_label_range": self.max_label_range,
             "max_range": self.max_range,
+            "channels": list(self.channels),
         }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SphericalProjection:
-        """Inverse of :meth:`to_dict` (``kind`` optional; ``max_range`` optional: checkpoints written before
-        it existed get the default)."""
+        """Inverse of :meth:`to_dict` (``kind`` optional; ``max_range`` and ``channels`` optional: checkpoints
+        written before they existed get the defaults)."""
         data = {k: v for k, v in data.items() if k != "kind"} if isinstance(data, Mapping) else data
         required = {"bandwidth", "normalization", "max_label_range"}
-        if not isinstance(data, Mapping) or not required <= set(data) <= {*required, "max_range"}:
+        if not isinstance(data, Mapping) or not required <= set(data) <= {*required, "max_range", "channels"}:
             raise ConfigError(
                 "spherical projection: expected a mapping with keys 'bandwidth', 'normalization', "
-                f"'max_label_range' (and 'max_range'), got {data!r}"
+                f"'max_label_range' (and 'max_range', 'channels'), got {data!r}"
             )
         return cls(
             bandwidth=data["bandwidth"],
             normalization=RangeNormalization.from_dict(data["normalization"]),
             max_label_range=data["max_label_range"],
             max_range=data.get("max_range", DEFAULT_MAX_RANGE),
+            channels=data.get("channels", ("range",)),
         )
 
     @classmethod
     def channels_for(cls, options: Mapping[str, Any]) -> int:
-        """2, whatever the options."""
-        return 2
+        """2, or 3 when ``options["channels"]`` names ``spread``."""
+        return 3 if "spread" in _check_sphere_channels(options.get("channels") or ("range",)) else 2
 
     @classmethod
     def from_options(
         cls, options: Mapping[str, Any], spec: InputSpec, sensors: Sequence[object] = ()
     ) -> SphericalProjection:
         """The sphere at the network's bandwidth (``bandwidth``, when given, must equal it), the range
-        normalisation from ``range_mean`` / ``range_std`` (the defaults where None), ``max_label_range``."""
+        normalisation from ``range_mean`` / ``range_std`` (the defaults where None), ``max_label_range``,
+        ``max_range`` and ``channels``."""
         bandwidth = options.get("bandwidth")
         if bandwidth is not None and bandwidth != spec.bandwidth:
             raise ConfigError(
@@ -550,6 +608,7 @@ class SphericalProjection(SharedDecode):
             RangeNormalization(default.mean if mean is None else mean, default.std if std is None else std),
             options.get("max_label_range", DEFAULT_MAX_LABEL_RANGE),
             options.get("max_range") or DEFAULT_MAX_RANGE,
+            options.get("channels") or ("range",),
         )
         projection.check_input_spec(spec)
         return projection

@@ -73,7 +73,9 @@ class ProjectionConfig:
     fov_up_deg: float | None = None  # upper edge of the vertical field of view, degrees; None: see below
     fov_down_deg: float | None = None  # lower edge; None: the largest field of view of the training sensors
     # (their shipped profiles), or +3 / -25 deg when no training sensor has a profile
-    channels: list[str] = field(default_factory=lambda: ["range"])  # subset of range, x, y, z, intensity
+    # range image: a subset of range, x, y, z, intensity; sphere: [range] (range and occupancy) or
+    # [range, spread] (and the cells' depth spread, sphnet.projection.spherical)
+    channels: list[str] = field(default_factory=lambda: ["range"])
 
 
 @dataclass
