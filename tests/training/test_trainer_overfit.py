@@ -48,8 +48,9 @@ def test_tiny_sphnet_overfits_two_scans(two_scans: str, tmp_path) -> None:
     assert losses[-1] <= 0.5 * losses[0], f"loss did not halve in {max_steps} steps: {losses}"
 
 
+@pytest.mark.parametrize("channels", ["[range]", "[range, spread]"])
 def test_tiny_high_resolution_sphnet_trains_its_point_head_and_segments_with_it(
-    two_scans: str, tmp_path
+    two_scans: str, tmp_path, channels: str
 ) -> None:
     from sphnet.checkpoint import load_checkpoint
     from sphnet.data.datasets import open_dataset
@@ -63,6 +64,7 @@ def test_tiny_high_resolution_sphnet_trains_its_point_head_and_segments_with_it(
             "data.scans_per_epoch=null",
             "data.point_samples=512",
             "model.name=sphnet_hr_tiny",
+            f"projection.channels={channels}",
             "batch_size=2",
             "epochs=12",
             "optimizer.name=adamw",
@@ -83,7 +85,10 @@ def test_tiny_high_resolution_sphnet_trains_its_point_head_and_segments_with_it(
     assert all(v > 0 for v in point_losses) and point_losses[-1] < point_losses[0]
     ckpt = load_checkpoint(summary.last_checkpoint)
     assert ckpt["model"]["name"] == "sphnet_hr_tiny"
+    in_channels = 3 if "spread" in channels else 2  # range, occupancy and the depth spread
+    assert ckpt["model"]["kwargs"]["in_channels"] == in_channels
     segmenter = Segmenter.from_checkpoint(summary.last_checkpoint)
+    assert segmenter.projection.in_channels == in_channels
     assert segmenter.decoder == "head"  # the default of a model with a point head
     sample = open_dataset("simulated", two_scans)[0]
     head = segmenter.predict(sample.points, sample.labels)
