@@ -41,10 +41,12 @@ pictures: install
 # thread each): simulated training data of fixed sensors on straight and random mounts and of random sensors
 # on random mounts (urban and off-road), validation data of seen, unseen and tilted sensors, training, the
 # inference-only export into the package, its evaluation tables and its robustness report
-# (docs/models/sphnet_hr128_sim.md; `python -m benchmarks.robustness` sets it beside the other models).
+# (docs/models/sphnet_hr128_spread_sim.md; `python -m benchmarks.robustness` sets it beside the other
+# models). The tilted HDL-64E scans show the scenes of the straight HDL-64E validation scans (same seed), so
+# that their ratio measures the mount alone.
 SPHNET := $(VENV)/bin/sphnet
 SIM := $(SPHNET) simulate --quiet --threads 1
-BUNDLED := src/sphnet/weights/sphnet_hr128_sim.pt
+BUNDLED := src/sphnet/weights/sphnet_hr128_spread_sim.pt
 bundled-model: install
 	$(SIM) --sensor hdl64e,vlp16,os1_64 --scans 100 --seed 0 --out data/sim-train
 	$(SIM) --sensor hdl64e,vlp16,os1_64 --randomize mount --scans 50 --seed 200 --out data/sim-mount
@@ -52,12 +54,12 @@ bundled-model: install
 	$(SIM) --randomize sensor,mount --scene offroad --scans 150 --seed 300 --out data/sim-offroad
 	$(SIM) --sensor hdl64e,vlp16,os1_64 --scans 8 --seed 1000 --out data/sim-val
 	$(SIM) --sensor pandora40,hdl32e,waymo_top --scans 8 --seed 2000 --out data/sim-unseen
-	$(SIM) --sensor hdl64e --pitch-deg 12 --scans 8 --seed 3000 --out data/sim-tilted
+	$(SIM) --sensor hdl64e --pitch-deg 12 --scans 8 --seed 1000 --out data/sim-tilted
 	OMP_NUM_THREADS=1 $(VENV)/bin/torchrun --nproc_per_node=2 -m sphnet.cli train configs/bundled.yaml --quiet
 	$(SPHNET) export runs/bundled/best.pt $(BUNDLED)
 	$(SPHNET) evaluate --model $(BUNDLED) data/sim-val data/sim-unseen data/sim-tilted \
-		--dataset simulated --out docs/models/sphnet_hr128_sim --quiet
-	$(SPHNET) robustness --model $(BUNDLED) data/sim-val --out docs/robustness/sphnet_hr128_sim/sim \
+		--dataset simulated --out docs/models/sphnet_hr128_spread_sim --quiet
+	$(SPHNET) robustness --model $(BUNDLED) data/sim-val --out docs/robustness/sphnet_hr128_spread_sim/sim \
 		--threads 1 --quiet
 
 # The paper's four studies at the cpu preset (docs/results/README.md; about 70 minutes on 2 CPU cores): two

@@ -28,7 +28,8 @@ from sphnet._markdown import percent
 
 FOLDER = ROOT / "docs" / "robustness"
 
-#: (folder name, what the model is, how it was made) in the order of the tables: before, after, bundled.
+#: (folder name, what the model is, how it was made) in the order of the tables: before, after, the bundled
+#: models.
 MODELS: tuple[tuple[str, str], ...] = (
     (
         "sphnet_small_sim",
@@ -43,7 +44,13 @@ MODELS: tuple[tuple[str, str], ...] = (
     ),
     (
         "sphnet_hr128_sim",
-        "the second bundled model (`sphnet_hr128`, bandwidth 128 with a point head, `configs/bundled.yaml`)",
+        "the second bundled model (`sphnet_hr128`, bandwidth 128 with a point head; `configs/bundled.yaml` "
+        "without the spread channel)",
+    ),
+    (
+        "sphnet_hr128_spread_sim",
+        "the third bundled model: the same architecture, data and recipe, its cells also reading their depth "
+        "spread (`configs/bundled.yaml`)",
     ),
 )
 
@@ -73,6 +80,11 @@ Reading:
   or training with `augmentation.rotation: so3`.
 - The weather-like corruptions (fog, snow) cost the first model almost everything and the second model a
   part; beams, noise and dropout barely matter to either.
+- The third bundled model reads each cell's depth spread besides its closest return. On the full simulated
+  scans that adds more than any earlier step, and it keeps every tilt target. It keeps less of its
+  full-scan figure under crops (though more in absolute terms than the second model), loses more under fog
+  and snow (spurious returns inside a cell raise its spread) and stays as little rotation-invariant as the
+  second; on the real frames it is level with the second model.
 """
 COLOURS = ("tab:red", "tab:green", "tab:blue", "tab:purple")
 SIM_SWEEPS = ("rotation", "crop", "tilt", "beams", "noise", "dropout", "fog", "snow", "crosstalk")
@@ -263,7 +275,8 @@ def main() -> None:
         "",
         *[f"- `{n}`: {what}" for n, what in MODELS if n in summary],
         "",
-        "Commands (MODEL: `sphnet_small_sim`, `runs/small-robust/best.pt`, `sphnet_hr128_sim`):",
+        "Commands (MODEL: `sphnet_small_sim`, `runs/small-robust/best.pt`, `sphnet_hr128_sim`, "
+        "`sphnet_hr128_spread_sim`):",
         "",
         "```",
         *COMMANDS,

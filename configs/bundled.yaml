@@ -1,7 +1,9 @@
-# The bundled model (src/sphnet/weights/sphnet_hr128_sim.pt): the high-resolution SphNet (input bandwidth 128,
-# a point head) trained on simulated scans of fixed sensors on straight and randomised mounts, and of
-# randomised sensors on randomised mounts in urban and off-road scenes, with view, beam and weather
-# augmentations. `make bundled-model` makes the data and runs it with two processes on the CPU:
+# The bundled model (src/sphnet/weights/sphnet_hr128_spread_sim.pt): the high-resolution SphNet (input
+# bandwidth 128, a point head) reading range, occupancy and each cell's depth spread, trained on simulated
+# scans of fixed sensors on straight and randomised mounts, and of randomised sensors on randomised mounts
+# in urban and off-road scenes, with view, beam and weather augmentations. The previous bundled model,
+# sphnet_hr128_sim, is this recipe without the spread channel. `make bundled-model` makes the data and runs
+# it with two processes on the CPU:
 #   torchrun --nproc_per_node=2 -m sphnet.cli train configs/bundled.yaml --threads 1
 model:
   name: sphnet_hr128
@@ -12,6 +14,7 @@ projection:
   range_mean: null         # measured on the first epoch's training scans at start-up
   range_std: null
   max_label_range: 50.0
+  channels: [range, spread] # + occupancy; spread: how far the returns of each cell scatter in depth
 data:
   train:
     - {name: simulated, root: data/sim-train, sequences: [all], label: fixed}            # hdl64e, vlp16, os1_64

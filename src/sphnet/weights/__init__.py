@@ -14,10 +14,11 @@ from sphnet.errors import CheckpointError
 
 __all__ = ["DEFAULT_WEIGHTS", "available_weights", "bundled_weights_path"]
 
-#: Name (file stem) of the bundled model: the high-resolution SphNet (``sphnet_hr128``) trained on simulated
-#: scans of fixed and randomised sensors, mounts and scenes (docs/models/sphnet_hr128_sim.md). The first
-#: bundled model, ``sphnet_small_sim`` (docs/models/sphnet_small_sim.md), stays loadable by name.
-DEFAULT_WEIGHTS = "sphnet_hr128_sim"
+#: Name (file stem) of the bundled model: the high-resolution SphNet (``sphnet_hr128``) reading range,
+#: occupancy and depth spread, trained on simulated scans of fixed and randomised sensors, mounts and scenes
+#: (docs/models/sphnet_hr128_spread_sim.md). The earlier bundled models, ``sphnet_hr128_sim`` (the same
+#: without the spread channel) and ``sphnet_small_sim``, stay loadable by name (docs/models/).
+DEFAULT_WEIGHTS = "sphnet_hr128_spread_sim"
 
 
 def _folder() -> Path:
