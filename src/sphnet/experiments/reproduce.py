@@ -553,7 +553,6 @@ def _final(key: str, preset: Preset, data: StudyData, state: Path, device: str) 
     """The checkpoint the studies evaluate: ``last.pt``, or (``preset.bn_scans`` > 0) ``final.pt``, its
     copy with BatchNorm statistics estimated again over the first training scans of each sensor."""
     from sphnet.checkpoint import save_checkpoint
-    from sphnet.data.datasets import open_dataset
 
     run_dir = state / "models" / key
     last, final = run_dir / "last.pt", run_dir / "final.pt"
@@ -563,10 +562,7 @@ def _final(key: str, preset: Preset, data: StudyData, state: Path, device: str) 
         return final
     segmenter = _segmenter(last, device)
     per_set = -(-preset.bn_scans // len(data.train))  # ceil: the same share of every training dataset
-    opened = [
-        open_dataset(e["name"], e["root"], split=e.get("split"), taxonomy=segmenter.taxonomy, **_options(e))
-        for e in data.train
-    ]
+    opened = [_open_entry(e, segmenter.taxonomy) for e in data.train]
     samples = (ds[i] for ds in opened for i in range(min(per_set, len(ds))))
     recalibrate_bn(segmenter, samples)
     ckpt = segmenter.checkpoint  # the loaded last.pt
@@ -589,6 +585,15 @@ def _options(entry: Mapping[str, Any]) -> dict[str, Any]:
     from sphnet.training.config import DatasetConfig, dataset_options
 
     return dataset_options(DatasetConfig(**entry))
+
+
+def _open_entry(entry: Mapping[str, Any], taxonomy: Any) -> Any:
+    """The dataset of a study data entry, its labels in ``taxonomy``."""
+    from sphnet.data.datasets import open_dataset
+
+    return open_dataset(
+        entry["name"], entry["root"], split=entry.get("split"), taxonomy=taxonomy, **_options(entry)
+    )
 
 
 def _scores(
@@ -683,13 +688,9 @@ def _runtime(segmenter: Any, preset: Preset, data: StudyData, _progress: bool, d
     """Median seconds per component over ``runtime_scans`` scans after one warm-up, per device."""
     import torch
 
-    from sphnet.data.datasets import open_dataset
     from sphnet.inference import Segmenter
 
-    entry = data.rotation[0]
-    ds = open_dataset(
-        entry["name"], entry["root"], split=entry.get("split"), taxonomy=segmenter.taxonomy, **_options(entry)
-    )
+    ds = _open_entry(data.rotation[0], segmenter.taxonomy)
     count = min(len(ds), preset.runtime_scans)
     devices = ["cpu"]
     if device != "cpu" and torch.cuda.is_available():

@@ -144,7 +144,10 @@ def _check_max_label_range(max_label_range: float | None) -> float | None:
 
 
 def _check_sphere_channels(channels: object) -> tuple[str, ...]:
-    """The channel names as a tuple: ``range`` first, then optionally ``spread`` (:data:`SPHERE_CHANNELS`)."""
+    """The channel names as a tuple: ``range`` first, then optionally ``spread`` (:data:`SPHERE_CHANNELS`);
+    None: ``range`` alone."""
+    if channels is None:
+        return SPHERE_CHANNELS[:1]
     names = tuple(channels) if isinstance(channels, list | tuple) else None
     if names not in (("range",), SPHERE_CHANNELS):
         raise ConfigError(
@@ -359,7 +362,7 @@ def _assemble(
         far = torch.zeros(n_cells, device=device).scatter_reduce_(
             0, cell, torch.where(in_range, r, 0.0), reduce="amax", include_self=True
         )
-        grid[2].index_copy_(0, occupied, squash_depth(far.index_select(0, occupied) - winner_range))
+        grid[2].index_copy_(0, occupied, _squash_depth(far.index_select(0, occupied) - winner_range))
     won = torch.zeros(cell.numel(), dtype=torch.bool, device=device).index_fill_(0, winners, True)
     cell_labels = None
     if labels is not None:
@@ -383,7 +386,7 @@ def _assemble(
     )
 
 
-def squash_depth(depth_m: torch.Tensor) -> torch.Tensor:
+def _squash_depth(depth_m: torch.Tensor) -> torch.Tensor:
     """d / (d + 1 m) of depths d >= 0 in metres: 0 at 0, 1/2 at 1 m, always below 1 (module docstring)."""
     return depth_m / (depth_m + SPREAD_SCALE_M)
 
@@ -462,7 +465,7 @@ class SphericalProjection(SharedDecode):
         normalization: RangeNormalization | None = None,
         max_label_range: float | None = DEFAULT_MAX_LABEL_RANGE,
         max_range: float = DEFAULT_MAX_RANGE,
-        channels: Sequence[str] = ("range",),
+        channels: Sequence[str] | None = None,
     ) -> None:
         self.bandwidth = _check_bandwidth(bandwidth)
         self.normalization = RangeNormalization() if normalization is None else normalization
@@ -484,7 +487,7 @@ class SphericalProjection(SharedDecode):
     @property
     def in_channels(self) -> int:
         """2 (normalised range, occupancy), 3 with the depth spread."""
-        return 3 if self.spread else 2
+        return 1 + len(self.channels)
 
     @property
     def axes(self) -> ImageAxes:
@@ -522,7 +525,7 @@ class SphericalProjection(SharedDecode):
         own = [self.normalization.apply(r), torch.ones_like(r)]
         if self.spread:  # a point's own spread: its depth behind its cell's winner (0 beyond the range)
             behind = r - sample.cell_range.reshape(-1).index_select(0, sample.cell_index)
-            own.append(squash_depth(torch.where(sample.point_in_range, behind, 0.0)))
+            own.append(_squash_depth(torch.where(sample.point_in_range, behind, 0.0)))
         return Encoded(
             input=sample.grid,
             target=sample.cell_labels,
@@ -580,13 +583,13 @@ class SphericalProjection(SharedDecode):
             normalization=RangeNormalization.from_dict(data["normalization"]),
             max_label_range=data["max_label_range"],
             max_range=data.get("max_range", DEFAULT_MAX_RANGE),
-            channels=data.get("channels", ("range",)),
+            channels=data.get("channels"),
         )
 
     @classmethod
     def channels_for(cls, options: Mapping[str, Any]) -> int:
         """2, or 3 when ``options["channels"]`` names ``spread``."""
-        return 3 if "spread" in _check_sphere_channels(options.get("channels") or ("range",)) else 2
+        return 1 + len(_check_sphere_channels(options.get("channels")))
 
     @classmethod
     def from_options(
@@ -608,7 +611,7 @@ class SphericalProjection(SharedDecode):
             RangeNormalization(default.mean if mean is None else mean, default.std if std is None else std),
             options.get("max_label_range", DEFAULT_MAX_LABEL_RANGE),
             options.get("max_range") or DEFAULT_MAX_RANGE,
-            options.get("channels") or ("range",),
+            options.get("channels"),
         )
         projection.check_input_spec(spec)
         return projection
