@@ -1,9 +1,9 @@
 """The simulator's output is pinned: a seed gives the same scenes, scans and dataset bytes forever.
 
-The SHA-256 digests below were last changed on purpose when people got articulated bodies (legs, arms,
-torso, head) and the streets more of them, nearer the sensor; before that when the HDL-64E profile got
-irregular per-laser elevations and the scenes got porous foliage, parked-car rows, front gardens and the
-offroad meadows. A refactor must keep every one of them: the scenes a seed gives are part of the project's
+The SHA-256 digests below were last changed on purpose when the HDL-64E profile got irregular per-laser
+elevations and the scenes got porous foliage, parked-car rows, front gardens and the offroad meadows
+(before that: when the scene code was restructured, which kept every digest). A refactor must keep every
+one of them: the scenes a seed gives are part of the project's
 reproducibility (published datasets and the bundled model's demo scans are made from them). A change
 that is *meant* to alter the output (a new scene step, another random draw) updates these literals in
 the same commit and says so.
@@ -66,16 +66,16 @@ def scene_digest(kind: str, seed: int | tuple[int, ...]) -> str:
 
 
 SCENES: dict[tuple[str, int | tuple[int, ...]], str] = {
-    ("urban", 0): "7adf73615e69e0f04d935e29c201ff3fb6d3daf7fa44d61cab7f1a3b2566299b",
-    ("urban", 1): "af9d7b68b9a34d7dd4ac970b4efb4fc6ae056158a3fbfa80e518638734e6fc9a",
-    ("urban", 2): "7075f26753ae9f6c7be636f7e8de12729bc96c270a0b6d15e95f8cb42129ec94",
-    ("urban", 3): "775ef1ba818d5c605936ecb7e6b457fd36a7d9f5867f689569fb05dda0db8e5d",
-    ("urban", (7, 0)): "c9a0e4ec2590978d118ba37c894043609518ed433c2b9591f077245fee4743c0",
-    ("urban", (7, 1)): "b49d0a81b450e88ecde08e8bd0dd44c1a93414e961ff29756ee4ef50bc569b5c",
-    ("offroad", 0): "f758139afa72e75912ceabaa3f87408b1a11ac1f08654349d36eb8cd644cc8a6",
-    ("offroad", 1): "edcf9640a9d63ebee96ed88ab42a2a8cb2e0d79fd50b46f1451cc72b4c730138",
-    ("offroad", 2): "db492ef8122504812c05e623aae847550506f22fe7f8cbcd0b2f3b9ed0b69106",
-    ("offroad", (5, 0)): "211636aa5977a80f7b3904ba24d5a95bfe5c8ccd1ba4efe3f45ff9b4269910e1",
+    ("urban", 0): "d990ae742f8d1a635767abd65e177578cb1597431c7ea5d1391ad5e47385b735",
+    ("urban", 1): "b9a167e66c968e75e497487a2ad2bd11f57d6ade77ea5c13575f15a0140d35d9",
+    ("urban", 2): "cc88351b9df70fcf7fa6908be6f0d061780419f8980b8b2a23a1404205fb3043",
+    ("urban", 3): "5330a098987cc546ac6e21bbe9ff187d5a44ab96d7a066befc538d92909dc7e8",
+    ("urban", (7, 0)): "bf87328c113e702e85a7ac7f496351b621f716be1c6e82cec6b2daa53ae33751",
+    ("urban", (7, 1)): "86ed44a23058829e59a0fe431a14eb24efc0d86197b827b214b6464768fc963d",
+    ("offroad", 0): "f91f9c18976902731fe037bdbc584b788775bc10214653c5fc1fafc3036390ae",
+    ("offroad", 1): "44c06a400dec130052ea30c83b78e0cc25150f55ad9b1f640c50779969bc4ce4",
+    ("offroad", 2): "a0300dce12a9774204d3efb6b713abe03ba36d478bf21f06061e4ad2edb063fb",
+    ("offroad", (5, 0)): "63dc21d35a57fe6d081d4f472d300e3943742b6342e73f62175d4beddac90d57",
 }
 
 
@@ -108,54 +108,54 @@ SCAN_CASES: dict[str, tuple[str, int, str, dict[str, float], tuple[float, float,
 # case: (points, intensity, labels = semantic | instance << 16) digests
 SCANS: dict[str, tuple[str, str, str]] = {
     "urban-hdl64e": (
-        "eb45375163a853f673b102ced5fcbc4f2f4311277c4c55a568c6c352b01ce48a",
-        "2e97bb9a01e97728802f33e51f321a8e8d70a28f07f11f4d09d6904678fd8cc1",
-        "00d1f1d6c392c7301d4e6137a1f0e8d5330c292442834a822998b162433441db",
+        "feb6a3265e8698ca3c34c44079a0702305453ea7a98a3298a54ee08f218c10b0",
+        "e60666d7785309c20c79d0b99aaf242d6d08e1b4ac8c6fd056da4900cd373775",
+        "83a673ed71ae858fbe288427a34b530c963e532e1d3bb830eb2654f7093a92ab",
     ),
     "urban-vlp16": (
-        "9370ee524946577814478341a7d8a847e62593c3fb02e0af3e92b025245e86f9",
-        "eb2906e0d15daa8406f17336c78b55ddabe9dea61c49c9080252d32356338ff1",
-        "38193e7c8532c36f58579f5d4ba4c621783fd9977dfd27c0b25c78c776e3461c",
+        "86860ebe56521ef1a84c5f199e6576de9dc00c2c3f904504aba21d4d60d04d27",
+        "02c58280400b2653a9695c1fa90b638a59e0a1076cf50d74c980628aeb95f62e",
+        "df67976fea2390f7835daf849418b4b05067ab38e70972758b685c51bbedddcf",
     ),
     "urban-os1_64": (
-        "7e0696671b107944a1a89ffd7c625136ca59e84ff57f0624ed337c2929cf4eec",
-        "ef1433aa32d904c274a532b5e48790cf8ea95394dd0d1ceb459c03546cd1e0a6",
-        "370127437e3e279e71b53a6053bf36981b399b2d692d986ee03f19e3e152260c",
+        "084bac5f938e7ba0d482a7f75ee39e9624a55ff3a5573cfaac2bab6ba1e3e805",
+        "39fa387e8901cd3b63c49845ac401c17fe2fa0db508a14828345e3af15052165",
+        "c4e69819120a9fca15339c71e0ede71f1e068bb2d04584f38d73562a43728879",
     ),
     "offroad-os1_64": (
-        "b006f7e1163a083ba045832402ae2a9731a738bac911e4edb3dcc03d1a4e19a2",
-        "d6d8990c2f1040e4e183c6095447d58394e9cb5c3f9956579a5fc0396fef0025",
-        "0c2cf8638c5e6e4e693819440bb9e6015f89bacf4fc8adb296af19b8b2ba921d",
+        "103b447d3c811db8ed86e81e501fd79791db637e662c42f4e284c09d4fb8f854",
+        "e12c90052f9cb935740c1b3ffea7ed9a8ec3edcfaddf8a255c803bbbc2dd1eeb",
+        "7970a9665cd3c22ad21c7e6330645b428fa5a67b3dc4ea61e3e59caa5cd55b75",
     ),
     "offroad-hdl64e": (
-        "ac892a450a45fdb0f68506a75400ae29bc5190a2029a073667d7e34270bf07d0",
-        "c5a0d89bf0d19e90ecfb08be1a627dd826041a1bc8ba4859895bd52e5dfc849c",
-        "b1eaa10897da31077c6234f0d624758ae2384cadb45274775fff2f5ab180c4a0",
+        "afc645edbd1275b77e83ee2be08b14b53b0b5eb3d496f48c7cbfeb958944cac0",
+        "77a9d264f549e404a2a4ccfd42e113c86937a17b8e6a1c419ac15a691c2b336f",
+        "5518bd4753db49f1e354caf2fe75ebf2b62743eaaaed2a6281c218848ba746ed",
     ),
     "urban-hdl64e-tilted": (
-        "466c30f7a04926fde587b88ba301b190bb1c562a751521afab4202ff9e122370",
-        "d8daba367299c626f09d212a924cf02f38ddef26ca4ae44cd4a341505956763c",
-        "27f2dbc8d05f6a630f8678b1560fd4e35dc68a6a337dc7dce5592b2f25abe8c9",
+        "455b36213c8fa75f9d1deda3dea0df7bb83dbf1191395668177a739b9e448d13",
+        "c8e31df6f4aaa9bb0104fc0d64fec1d29d826b862b362f4831af625ebb0f8cdf",
+        "a51adfa508fa80d4b3ab0b65bdbc655ba66b34d910fb9b096a709da4caf073de",
     ),
     "offroad-vlp16-pitched": (
-        "cf01119986063d31211c2615bea3ab5355df3568245dd30ed16f1a78b376fd42",
-        "3d9bc019e4a2e4175a3917b5771a7a400bd12a6949255938771e3a5b9a75f471",
-        "1fcd0accfc4d982e7a78c847e03db6c0a459d8efe93defc2e397e31d0afffb6d",
+        "c736d5502592741df50dc25ac108a59348a80f80ffaf37e99ee2a90b5dc3cdeb",
+        "5c0b334c78becce37f6721c385a3de581a6a1ac4da102657324e5187223cacb4",
+        "1a1af504762c95965ba0957079fb0836ef32bec8dbda9d16ecff29adddd0ef74",
     ),
     "urban-vlp16-moving": (
-        "5fe8c70adaf3e7421ba0d5de149af1f6c462d65322ee855dcadcaa82aec514df",
-        "0d9ea4a5b586cc72d76821e2afe0961bf44f6a625d94afed4ef5e32607a9b08b",
-        "7fdd2b980fd8ee8d860e783f675b5663954cff8f986b40f2a2f5b621d9023b11",
+        "ca3694be5445348e5366cc5c1d17f4cd76706b171e26059d06a9b01e882d4607",
+        "27255d30c8203c4fbd91e5ac5853427cf65b6a7ffa64fe763dd42585807eb5d0",
+        "4286ab19f512105f8de480f89d3163485d5d41055a438702ae07ccde195b1c79",
     ),
     "urban-vlp16-moving-compensated": (
-        "2662e77530684e27e5837d89b614867d9afb8230d53aacc5151fe809541ef989",
-        "0d9ea4a5b586cc72d76821e2afe0961bf44f6a625d94afed4ef5e32607a9b08b",
-        "7fdd2b980fd8ee8d860e783f675b5663954cff8f986b40f2a2f5b621d9023b11",
+        "5438631f3013c136eadbbc37f033e0c8a4d127421949b468eece2b6ea574ca02",
+        "27255d30c8203c4fbd91e5ac5853427cf65b6a7ffa64fe763dd42585807eb5d0",
+        "4286ab19f512105f8de480f89d3163485d5d41055a438702ae07ccde195b1c79",
     ),
     "offroad-os1_64-moving-pitched": (
-        "7443a10d2202e6b4b6be4555acd97d10bc69c9633ec142f30545d46e4b791a56",
-        "7356734844b6cbf6d3271bf17f7152d8854134e20a7bb46bf9a34813eda8e851",
-        "912b130ccdba733a62c491a29d3eaf3c538e32b99e812c8142325db1daf0d510",
+        "666c03179a8c1b47e51c3a3bc8c44ad830db0795842d4a9023097261af69cf1d",
+        "faf193bbe239bdf4e187ee5dd0a8a041296dd88c187ccefd2a626f9edcb4f774",
+        "07de2e6cba5d33861ad8d37977ff4520562e2b86ed8967b0ad0616ecbbd785f8",
     ),
 }
 
@@ -189,10 +189,10 @@ def dataset_digest(root: Path) -> str:
 
 
 DATASETS: dict[str, str] = {
-    "urban-two-sensors": "8e7a097c83a1fbd3a68fbb7ba3b88b6947e94f6acb77f1f3e5f9d429bc22d9b6",
-    "offroad-cli-pose": "8fb9d70eaffd606dc0816b4fb0f365f244ed0f93645415f33a21c9bd209383c4",
-    "urban-random-sensor-mount": "1affa6a1502a82ee9615d3aca091b4b2bbc6416e963108528c3234db76690363",
-    "offroad-random-rig": "2f47c8ca73c17fb03a97f6d7fc1afd3397130e70f8afc674eef75cbfc4cc7491",
+    "urban-two-sensors": "99298431a6b8094cd60e5fa9d99345bc6a7a53ae9953fd3716fba61741586278",
+    "offroad-cli-pose": "23381a939e0eb0cef8161dc638018cec122af0b3543b13e5ba65d40ef8aaf8ef",
+    "urban-random-sensor-mount": "3647c9603fe5cf4ecd13aabb49acecf7460437fa0c1e74576f127d81acb50e4b",
+    "offroad-random-rig": "2702b4187bb32d59305167d442646b5bb94d2ce56e72e17c6fe6c8cd06b1117d",
 }
 
 

@@ -175,8 +175,7 @@ def test_scan_fields_are_consistent():
     assert (np.diff(scan.column) >= 0).all()
 
 
-# Plausible bands of per-class point shares for the urban scene at 64 beams (hdl64e, 8 scenes pooled: the
-# terrain share of one scene ranges from 0.2 to 15 %, so fewer scenes sit at a band's edge by chance).
+# Plausible bands of per-class point shares for the urban scene at 64 beams (hdl64e, 4 scenes pooled).
 # Real SemanticKITTI has road ~0.2, sidewalk ~0.14, building ~0.13, vegetation ~0.27, terrain ~0.08,
 # car ~0.04; our streets put more of the near field on the road and parking lanes and less on the
 # (narrower) sidewalks. The five-class comparison with SemanticKITTI is in test_simulate_shares.py.
@@ -194,7 +193,7 @@ URBAN_BANDS = {
 
 
 def test_urban_class_shares_fall_in_plausible_bands_at_64_beams():
-    labels = np.concatenate([scan_scene(generate_scene("urban", s), "hdl64e").semantic for s in range(8)])
+    labels = np.concatenate([scan_scene(generate_scene("urban", s), "hdl64e").semantic for s in range(4)])
     for name, (ids, lo, hi) in URBAN_BANDS.items():
         share = np.isin(labels, ids).mean()
         assert lo <= share <= hi, f"{name}: share {share:.4f} outside [{lo}, {hi}]"

@@ -132,37 +132,14 @@ def bus(b: SceneBuilder, rng: np.random.Generator, pose: Pose, label: int) -> No
     )
 
 
-def person(
-    b: SceneBuilder, rng: np.random.Generator, x: float, y: float, label: int, heading: float | None = None
-) -> None:
-    """An articulated body facing ``heading`` (default: any): two legs, a torso box wider than deep, two
-    arms hanging beside it and a head; 15 % are children (1.05-1.4 m), the rest 1.5-1.95 m. A walking
-    person (``Label.MOVING_PERSON``) has the legs apart in stride and the arms swung the other way;
-    a standing one has the feet side by side. At LiDAR resolution what tells a person from a trunk or a
-    pole of the same width is this silhouette: the gaps between the legs and beside the arms, and a
-    torso that is broader than what carries it."""
+def person(b: SceneBuilder, rng: np.random.Generator, x: float, y: float, label: int) -> None:
+    """Body cylinder and head ellipsoid."""
     inst = b.new_instance()
-    height = rng.uniform(1.05, 1.4) if rng.random() < 0.15 else rng.uniform(1.5, 1.95)
-    yaw = rng.uniform(-math.pi, math.pi) if heading is None else heading
-    s = height / 1.75  # body proportions scale with the height
-    half_w, depth = rng.uniform(0.16, 0.22) * s, rng.uniform(0.2, 0.28) * s
-    leg_r, arm_r = rng.uniform(0.06, 0.08) * s, rng.uniform(0.04, 0.05) * s
-    stride = rng.uniform(0.25, 0.5) * s if label == Label.MOVING_PERSON else 0.0
-    skin, z0 = Surface(label, inst, rng.uniform(0.2, 0.6)), b.z(x, y)
-    hip, shoulder = z0 + 0.47 * height, z0 + 0.81 * height
-    (cf, sf), (cs, ss) = (math.cos(yaw), math.sin(yaw)), (-math.sin(yaw), math.cos(yaw))
-    for sign in (-1.0, 1.0):
-        ahead, aside = sign * stride / 2, sign * 0.09 * s  # a leg
-        lx, ly = x + ahead * cf + aside * cs, y + ahead * sf + aside * ss
-        b.cylinder(x=lx, y=ly, z0=z0 - 0.05, z1=hip + 0.05, radius=leg_r, surface=skin)
-        ahead, aside = -sign * stride / 3, sign * (half_w + arm_r + 0.02)  # the arm on the same side
-        ax, ay = x + ahead * cf + aside * cs, y + ahead * sf + aside * ss
-        b.cylinder(x=ax, y=ay, z0=z0 + 0.44 * height, z1=shoulder, radius=arm_r, surface=skin)
-    b.box(pose=Pose(x, y, yaw), z0=hip, size=Size(depth, 2 * half_w, shoulder - hip + 0.04), surface=skin)
-    head_r = 0.085 * s
-    b.ellipsoid(
-        center=(x, y, shoulder + 0.06 * s + 1.3 * head_r), axes=(head_r, head_r, 1.3 * head_r), surface=skin
-    )
+    height = rng.uniform(1.5, 1.9)
+    r, z0, rho = rng.uniform(0.18, 0.26), b.z(x, y), rng.uniform(0.2, 0.6)
+    skin = Surface(label, inst, rho)
+    b.cylinder(x=x, y=y, z0=z0 - 0.05, z1=z0 + height - 0.25, radius=r, surface=skin)
+    b.ellipsoid(center=(x, y, z0 + height - 0.12), axes=(0.1, 0.1, 0.13), surface=skin)
 
 
 def cyclist(b: SceneBuilder, rng: np.random.Generator, pose: Pose, label: int) -> None:

@@ -443,21 +443,18 @@ def street_trees(b: SceneBuilder, rng: np.random.Generator, street: Street, kerb
 
 
 def pedestrians(b: SceneBuilder, rng: np.random.Generator, street: Street, kerb: Kerbside) -> None:
-    """1 to 4 groups on the sidewalk, half of them within 25 m and the others within 60 m, of one person
-    (half of them) or 2 to 4 standing or walking together within 1.5 m (not within 3 m of the sensor); a
-    walking group goes along the street, one way or the other, a standing one faces anywhere."""
-    for _ in range(int(rng.integers(1, 5))):
-        pu = rng.uniform(-25, 25) if rng.random() < 0.5 else rng.uniform(-60, 60)
+    """0 to 3 groups on the sidewalk within 60 m, of one person (half of them) or 2 to 4 standing or
+    walking together within 1.5 m (not within 3 m of the sensor)."""
+    for _ in range(int(rng.integers(0, 4))):
+        pu = rng.uniform(-60, 60)
         pv = kerb.walk_inner + kerb.side * rng.uniform(0.4, max(0.5, kerb.walk_w - 0.4))
         label = Label.MOVING_PERSON if rng.random() < 0.6 else Label.PERSON
         size = 1 if rng.random() < 0.5 else int(rng.integers(2, 5))
-        way = street.theta + (0.0 if rng.random() < 0.5 else math.pi)
         for k in range(size):
             du, dv = (0.0, 0.0) if k == 0 else (rng.uniform(-1.5, 1.5), rng.uniform(-0.5, 0.5))
             x, y = street.place(pu + du, pv + dv)
-            heading = way + rng.normal(0, 0.1) if label == Label.MOVING_PERSON else None
             if math.hypot(x, y) > 3.0:
-                objects.person(b, rng, x, y, label, heading)
+                objects.person(b, rng, x, y, label)
 
 
 def parked_bicycles(b: SceneBuilder, rng: np.random.Generator, street: Street, kerb: Kerbside) -> None:
