@@ -28,10 +28,14 @@ def test_presets_are_registered_for_the_sphere_with_a_point_head() -> None:
         create_model("sphnet_hr_tiny", bandwith=8)
 
 
-@pytest.mark.parametrize("layer", ["grid", "zonal"])
-def test_forward_shapes_and_every_parameter_gets_a_gradient(layer: str) -> None:
+# the grid variant also with residual dilated context layers (a dilation of 8 pads a 16-row grid by 8)
+VARIANTS = [{"s2_layer": "grid"}, {"s2_layer": "zonal"}, {"s2_layer": "grid", "context": (2, 8)}]
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_forward_shapes_and_every_parameter_gets_a_gradient(variant: dict) -> None:
     torch.manual_seed(0)
-    model = create_model("sphnet_hr_tiny", s2_layer=layer)
+    model = create_model("sphnet_hr_tiny", **variant)
     x = torch.randn(2, 2, 16, 16)
     assert model(x).shape == (2, 6, 16, 16)
     q = _queries(40, 16)
@@ -45,10 +49,10 @@ def test_forward_shapes_and_every_parameter_gets_a_gradient(layer: str) -> None:
     assert not missing
 
 
-@pytest.mark.parametrize("layer", ["grid", "zonal"])
-def test_the_whole_model_is_exactly_equivariant_to_column_rolls(layer: str) -> None:
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_the_whole_model_is_exactly_equivariant_to_column_rolls(variant: dict) -> None:
     torch.manual_seed(1)
-    model = create_model("sphnet_hr_tiny", s2_layer=layer).double().eval()
+    model = create_model("sphnet_hr_tiny", **variant).double().eval()
     x = torch.randn(1, 2, 16, 16, dtype=torch.float64)
     cells = alpha_roll_cells(8, *model.config.grid_bandwidths)  # a roll every grid of the model can make
     error = equivariance_error(model, x, lambda t: s2_roll_alpha(t, cells))
@@ -94,3 +98,15 @@ def test_with_the_head_bypassed_winners_take_the_argmax_of_their_cell() -> None:
     np.testing.assert_array_equal(bypassed[won], argmax[won])
     head = Segmenter(model, projection).predict(points).labels  # the default decoder of a model with a head
     assert head.shape == bypassed.shape and (head != bypassed).any()
+
+
+def test_context_layers_add_parameters_only_when_asked_and_need_grid_layers() -> None:
+    plain = create_model("sphnet_hr128").state_dict()
+    assert not [k for k in plain if k.startswith("context")]  # checkpoints without context still load
+    with_context = create_model("sphnet_hr_tiny", context=[2, 4])
+    assert with_context.config.context == (2, 4)
+    assert [m[0].dilation for m in with_context.context] == [2, 4]
+    with pytest.raises(ConfigError, match="s2_layer 'grid'"):
+        create_model("sphnet_hr_tiny", s2_layer="zonal", context=(2,))
+    with pytest.raises(ConfigError, match=r"context\[0\]"):
+        create_model("sphnet_hr_tiny", context=(0,))

@@ -50,6 +50,35 @@ def test_grid_conv_commutes_exactly_with_column_rolls() -> None:
     assert error.max_rel <= 1e-14
 
 
+def _sphere_neighbour(j: int, k: int, b: int) -> tuple[int, int]:
+    """Row and column of the cell reached by walking to row j, column k of the 2b x 2b grid on the sphere."""
+    if j < 0:  # across the north pole: the polar angle folds back, the azimuth turns by pi
+        j, k = -1 - j, k + b
+    elif j >= 2 * b:
+        j, k = 4 * b - 1 - j, k + b
+    return j, k % (2 * b)
+
+
+@pytest.mark.parametrize("dilation", [1, 2, 3])
+def test_dilated_grid_conv_sums_the_sphere_neighbours_d_cells_apart(dilation: int) -> None:
+    torch.manual_seed(4)
+    b = 4
+    conv = S2GridConv(2, 3, 3, dilation=dilation).double()
+    x = torch.randn(1, 2, 2 * b, 2 * b, dtype=torch.float64)
+    y = conv(x)
+    w, bias = conv.conv.weight.detach(), conv.conv.bias.detach()
+    for j in range(2 * b):
+        for k in range(2 * b):
+            expected = bias.clone()
+            for p in range(3):
+                for q in range(3):
+                    jj, kk = _sphere_neighbour(j + dilation * (p - 1), k + dilation * (q - 1), b)
+                    expected += w[:, :, p, q] @ x[0, :, jj, kk]
+            torch.testing.assert_close(y[0, :, j, k], expected, rtol=0, atol=1e-12)
+    error = equivariance_error(conv, x, lambda t: s2_roll_alpha(t, 3))
+    assert error.max_rel <= 1e-14
+
+
 def test_zonal_degree_response_matches_the_funk_hecke_integral() -> None:
     b, rings, spacing = 12, 3, 0.2
     table = zonal_degree_response(b, rings, spacing).numpy()
@@ -97,5 +126,7 @@ def test_zonal_conv_of_a_constant_is_the_weight_sum_and_gradients_reach_every_we
 def test_bad_arguments_raise() -> None:
     with pytest.raises(ValueError, match="odd"):
         S2GridConv(2, 2, 4)
+    with pytest.raises(ValueError, match="dilation"):
+        S2GridConv(2, 2, 3, dilation=0)
     with pytest.raises(ValueError, match="positive"):
         S2ZonalConv(2, 0, 8)

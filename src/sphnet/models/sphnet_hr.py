@@ -7,6 +7,7 @@ S2 -> S2 layers run, and does the rotation-equivariant SO(3) work at a low bandw
 
     input [C_in, 2B, 2B]
       -> stem: S2 layers at B (S2GridConv or S2ZonalConv, each -> BatchNorm -> PReLU)       -> s [C_s, 2B, 2B]
+      -> context (optional): residual dilated grid layers at B, s + PReLU(BN(conv_d(s)))   -> s [C_s, 2B, 2B]
       -> core: a SphNet (S2Conv B -> b_1, SO(3) U-Net at b_1 > ... > b_N, spectral zero-padding of its
          last layer back to B: exact spectral pooling and unpooling)                       -> c [C_c, 2B, 2B]
       -> decoder: concat(c, s) -> S2 layers at B                                           -> d [C_d, 2B, 2B]
@@ -17,6 +18,10 @@ S2 -> S2 layers run, and does the rotation-equivariant SO(3) work at a low bandw
 nonlinearities, as SphNet; zonal stem/decoder layers commute with every rotation, grid layers with z-rotations
 by whole grid steps only (their equivariance error is measured in benchmarks/highres.py). Every layer, the
 head included, is exactly equivariant to rolls of the columns.
+
+The context layers widen what a cell at B sees without leaving B (Yu & Koltun, ICLR 2016): the stem and the
+decoder alone span 9 x 9 cells (13 deg at B = 128), less than a standing person at 8 m, while the core
+works at b_1 = 16, where a person is smaller than a cell. Dilations (2, 4, 8) add 28 cells.
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ class HighResConfig:
     kernel_size: int = 3  # grid layers: k x k cells
     rings: int = 3  # zonal layers: hat rings one grid row apart
     stem: tuple[int, ...] = (16, 16)  # widths of the stem's S2 layers at B
+    context: tuple[int, ...] = ()  # dilations of residual grid layers of width stem[-1] after the stem
     # the SO(3) core (a SphNet): [e_1..e_N, d_1..d_{N-1}, out] widths, [be_1..be_N, bd_1..bd_N] bandwidths
     core_features: tuple[int, ...] = (24, 32, 48, 32, 24, 24)
     core_bandwidths: tuple[int, ...] = (16, 12, 8, 8, 12, 16)
@@ -68,6 +74,7 @@ class HighResConfig:
     def __post_init__(self) -> None:
         for name in (
             "stem",
+            "context",
             "core_features",
             "core_bandwidths",
             "core_encoder_betas",
@@ -91,6 +98,12 @@ class HighResConfig:
                 raise ConfigError(f"HighResConfig: {name} needs at least one layer width")
             check_positive_ints(
                 "HighResConfig", **{f"{name}[{i}]": w for i, w in enumerate(getattr(self, name))}
+            )
+        check_positive_ints("HighResConfig", **{f"context[{i}]": d for i, d in enumerate(self.context)})
+        if self.context and self.s2_layer != "grid":
+            raise ConfigError(
+                "HighResConfig: context layers are dilated grid layers; they need s2_layer 'grid', "
+                f"got {self.s2_layer!r}"
             )
         if max(self.core_bandwidths) > self.input_bandwidth:
             raise ConfigError(
@@ -133,6 +146,8 @@ class HighResSphNet(nn.Module):
         self.config = cfg
         widths = (cfg.in_channels, *cfg.stem)
         self.stem = nn.Sequential(*(self._block(a, b) for a, b in itertools.pairwise(widths)))
+        width = cfg.stem[-1]
+        self.context = nn.ModuleList(self._block(width, width, dilation=d) for d in cfg.context)
         self.core = SphNet(cfg.core_config())
         self.core_norm = nn.Sequential(nn.BatchNorm2d(cfg.core_features[-1]), nn.PReLU())
         widths = (cfg.core_features[-1] + cfg.stem[-1], *cfg.decoder)
@@ -144,10 +159,10 @@ class HighResSphNet(nn.Module):
             else None
         )
 
-    def _block(self, c_in: int, c_out: int) -> nn.Sequential:
+    def _block(self, c_in: int, c_out: int, dilation: int = 1) -> nn.Sequential:
         cfg = self.config
         if cfg.s2_layer == "grid":
-            conv: nn.Module = S2GridConv(c_in, c_out, cfg.kernel_size, bias=False)
+            conv: nn.Module = S2GridConv(c_in, c_out, cfg.kernel_size, bias=False, dilation=dilation)
         else:
             conv = S2ZonalConv(c_in, c_out, cfg.input_bandwidth, cfg.rings, bias=False)
         return nn.Sequential(conv, nn.BatchNorm2d(c_out), nn.PReLU())
@@ -170,6 +185,8 @@ class HighResSphNet(nn.Module):
                 f"got {list(x.shape)}"
             )
         s = self.stem(x)
+        for layer in self.context:
+            s = s + layer(s)
         c = self.core_norm(self.core(s))
         return self.decoder(torch.cat([c, s], dim=1))
 
@@ -189,7 +206,7 @@ class HighResSphNet(nn.Module):
         cfg = self.config
         return (
             f"B={cfg.input_bandwidth}, s2_layer={cfg.s2_layer}, stem={list(cfg.stem)}, "
-            f"decoder={list(cfg.decoder)}"
+            f"context={list(cfg.context)}, decoder={list(cfg.decoder)}"
         )
 
 

@@ -67,26 +67,40 @@ class S2GridConv(nn.Module):
         in_channels, out_channels: channel counts.
         kernel_size: k (odd).
         bias: add a learnable bias per output channel.
+        dilation: d, the step between the kernel's taps in cells (Yu & Koltun, "Multi-scale context
+            aggregation by dilated convolutions", ICLR 2016): a k x k kernel spans (k - 1) d + 1 cells.
     """
 
     def __init__(
-        self, in_channels: int, out_channels: int, kernel_size: int = 3, *, bias: bool = True
+        self,
+        in_channels: int,
+        out_channels: int,
+        kernel_size: int = 3,
+        *,
+        bias: bool = True,
+        dilation: int = 1,
     ) -> None:
         super().__init__()
         check_positive_ints(
-            "S2GridConv", in_channels=in_channels, out_channels=out_channels, kernel_size=kernel_size
+            "S2GridConv",
+            in_channels=in_channels,
+            out_channels=out_channels,
+            kernel_size=kernel_size,
+            dilation=dilation,
         )
         if kernel_size % 2 == 0:
             raise ConfigError(f"S2GridConv: kernel_size must be odd, got {kernel_size}")
         self.in_channels, self.out_channels, self.kernel_size = in_channels, out_channels, kernel_size
-        self.conv = nn.Conv2d(in_channels, out_channels, kernel_size, bias=bias)
+        self.dilation = dilation
+        self.conv = nn.Conv2d(in_channels, out_channels, kernel_size, bias=bias, dilation=dilation)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x `[batch, in, 2b, 2b]` -> `[batch, out, 2b, 2b]`."""
-        return self.conv(pad_sphere(x, self.kernel_size // 2))
+        return self.conv(pad_sphere(x, self.dilation * (self.kernel_size // 2)))
 
     def extra_repr(self) -> str:
-        return f"{self.in_channels}, {self.out_channels}, kernel_size={self.kernel_size}"
+        extra = f", dilation={self.dilation}" if self.dilation > 1 else ""
+        return f"{self.in_channels}, {self.out_channels}, kernel_size={self.kernel_size}{extra}"
 
 
 def zonal_degree_response(bandwidth: int, rings: int, spacing: float, samples: int = 64) -> torch.Tensor:
