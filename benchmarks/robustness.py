@@ -37,10 +37,22 @@ MODELS: tuple[tuple[str, str], ...] = (
         "sensors, straight mounts, z-rotations only)",
     ),
     (
+        "small_robust_v1",
+        "after: the same preset, epochs and scans on the robust data and augmentations, with the first "
+        "model's optimiser settings (lr 0.002, batch 4); `configs/small-robust.yaml` with `--set "
+        "optimizer.lr=0.002`; its 8 epochs took 69 min of wall time at the lowest priority beside other jobs "
+        "on the 2-core Intel Xeon machine, the first model's 21 min alone",
+    ),
+    (
         "small_robust",
-        "after: the same preset, epochs and scans on the robust data and augmentations "
-        "(`configs/small-robust.yaml`; its 8 epochs took 69 min of wall time at the lowest priority beside "
-        "other jobs on the 2-core Intel Xeon machine, the first model's 21 min alone)",
+        "after, fitted to the short schedule: the same with lr 0.005 (`configs/small-robust.yaml`; its 8 "
+        "epochs took 20 min of wall time beside one other training on the 2-core Intel Xeon machine, one "
+        "thread each)",
+    ),
+    (
+        "small_robust_spread",
+        "the same with batch 2 and the cells' depth spread as a third input, as the bundled model reads it "
+        "(the `--set` line in `configs/small-robust.yaml`; 20 min likewise)",
     ),
     (
         "sphnet_hr128_sim",
@@ -70,8 +82,16 @@ Reading:
   physically tilted mounts no longer break the small preset, and its rotation curves stay flat (its S2 and
   SO(3) layers are rotation-equivariant, and the data now holds tilted sensors). With the first model's
   budget spread over random sensors, mounts and the off-road scene, though, the small preset fits none of
-  them well: its full-scan figure barely moves and its real-scan figure falls, most on man-made and
-  ground. The data alone does not reach the real-scan target at bandwidth 32 and that budget.
+  them well at the first model's learning rate: its full-scan figure barely moves and its real-scan figure
+  falls, most on man-made and ground. A learning rate fitted to the 304 steps meets every simulated crop,
+  tilt and rotation target and lifts the full-scan figure above the first model's, but brings the
+  real-scan figure only part of the way back. The data does not reach the real-scan target at bandwidth
+  32 and that budget: on the real frames the small preset calls about a fifth of the ground vehicle, and
+  its vehicle IoU stays below the first model's.
+- The depth spread lifts the small preset's full-scan and real-scan figures most (man-made and
+  vegetation) but costs it the crop ratios and its rotation invariance: a cell's spread grows with the
+  cell's extent, which the Driscoll-Healy grid varies with latitude, so a roll that moves the scan's
+  horizon off the equator changes the input by more than a rotation.
 - Resolution, the point head and about five times the training time reach every crop, tilt and real-scan
   target with the second bundled model, and its real-scan figure gains most where the first model failed
   (vegetation and vehicles). Its one regression is rotation: its S2 grid layers are equivariant about z
@@ -86,7 +106,7 @@ Reading:
   and snow (spurious returns inside a cell raise its spread) and stays as little rotation-invariant as the
   second; on the real frames it is level with the second model.
 """
-COLOURS = ("tab:red", "tab:green", "tab:blue", "tab:purple")
+COLOURS = ("tab:red", "tab:orange", "tab:green", "tab:olive", "tab:blue", "tab:purple")
 SIM_SWEEPS = ("rotation", "crop", "tilt", "beams", "noise", "dropout", "fog", "snow", "crosstalk")
 REAL_SWEEPS = ("rotation", "crop", "beams", "noise", "dropout")
 
@@ -275,8 +295,8 @@ def main() -> None:
         "",
         *[f"- `{n}`: {what}" for n, what in MODELS if n in summary],
         "",
-        "Commands (MODEL: `sphnet_small_sim`, `runs/small-robust/best.pt`, `sphnet_hr128_sim`, "
-        "`sphnet_hr128_spread_sim`):",
+        "Commands (MODEL: `sphnet_small_sim`, `runs/small-robust-v1/best.pt`, `runs/small-robust/best.pt`, "
+        "`runs/small-robust-spread/best.pt`, `sphnet_hr128_sim`, `sphnet_hr128_spread_sim`):",
         "",
         "```",
         *COMMANDS,

@@ -1,7 +1,13 @@
-# The data effect alone (issue 16's measurement): the "sphnet_small" preset (bandwidth 32) with the budget of
-# configs/small-sim.yaml (8 epochs of about 150 scans, batch 4, one thread), on the robust data and
-# augmentations of configs/bundled.yaml. Make the data as `make bundled-model` does, then
+# The data effect at the first model's budget (issue 16's measurement): the "sphnet_small" preset (bandwidth
+# 32) with the scans and epochs of configs/small-sim.yaml (8 epochs of 152 scans, one thread), on the robust
+# data and augmentations of configs/bundled.yaml. Make the data as `make bundled-model` does, then
 #   sphnet train configs/small-robust.yaml --threads 1
+# Fitted to that short schedule (docs/robustness.md): lr 0.005 instead of 0.002, whose loss was still falling
+# at the end of its 304 steps. Its first form (small_robust_v1 in docs/robustness.md) and the variant that
+# also reads the cells' depth spread (small_robust_spread) are
+#   sphnet train configs/small-robust.yaml --threads 1 --set optimizer.lr=0.002 --set out_dir=runs/small-robust-v1
+#   sphnet train configs/small-robust.yaml --threads 1 --set batch_size=2
+#     --set "projection.channels=[range, spread]" --set out_dir=runs/small-robust-spread
 model:
   name: sphnet_small
   kwargs: {}
@@ -26,7 +32,7 @@ data:
   point_samples: 8192
 optimizer:
   name: adamw
-  lr: 0.002
+  lr: 0.005
   weight_decay: 0.0001
   schedule: cosine
 augmentation:
