@@ -28,16 +28,18 @@ from sphnet._markdown import percent
 
 FOLDER = ROOT / "docs" / "robustness"
 
-#: (folder name, what the model is, how it was made) in the order of the tables: before, after, the bundled
-#: models.
-MODELS: tuple[tuple[str, str], ...] = (
+#: (folder name, the MODEL of COMMANDS, what the model is and how it was made) in the order of the tables:
+#: before, after, the bundled models.
+MODELS: tuple[tuple[str, str, str], ...] = (
     (
+        "sphnet_small_sim",
         "sphnet_small_sim",
         "before: the first bundled model (`sphnet_small`, bandwidth 32, `configs/small-sim.yaml`: fixed "
         "sensors, straight mounts, z-rotations only)",
     ),
     (
         "small_robust_v1",
+        "runs/small-robust-v1/best.pt",
         "after: the same preset, epochs and scans on the robust data and augmentations, with the first "
         "model's optimiser settings (lr 0.002, batch 4); `configs/small-robust.yaml` with `--set "
         "optimizer.lr=0.002`; its 8 epochs took 69 min of wall time at the lowest priority beside other jobs "
@@ -45,21 +47,25 @@ MODELS: tuple[tuple[str, str], ...] = (
     ),
     (
         "small_robust",
+        "runs/small-robust/best.pt",
         "after, fitted to the short schedule: the same with lr 0.005 (`configs/small-robust.yaml`; its 8 "
         "epochs took 20 min of wall time beside one other training on the 2-core Intel Xeon machine, one "
         "thread each)",
     ),
     (
         "small_robust_spread",
+        "runs/small-robust-spread/best.pt",
         "the same with batch 2 and the cells' depth spread as a third input, as the bundled model reads it "
         "(the `--set` line in `configs/small-robust.yaml`; 20 min likewise)",
     ),
     (
         "sphnet_hr128_sim",
+        "sphnet_hr128_sim",
         "the second bundled model (`sphnet_hr128`, bandwidth 128 with a point head; `configs/bundled.yaml` "
         "without the spread channel)",
     ),
     (
+        "sphnet_hr128_spread_sim",
         "sphnet_hr128_spread_sim",
         "the third bundled model: the same architecture, data and recipe, its cells also reading their depth "
         "spread (`configs/bundled.yaml`)",
@@ -189,7 +195,7 @@ def _plot(sweep: str, reports: dict[str, dict[str, Any]], path: Path) -> None:
     ax = fig.subplots()
     styles = ("-", "--", ":", "-.")
     first = next(iter(reports.values()))["sweeps"][sweep]
-    order = [n for n, _ in MODELS]
+    order = [n for n, *_ in MODELS]
     for name, report in reports.items():
         colour = COLOURS[order.index(name) % len(COLOURS)]  # one colour per model in every plot
         lines = report["sweeps"][sweep]["lines"]
@@ -258,13 +264,13 @@ def main() -> None:
     parser.add_argument("--folder", type=Path, default=FOLDER, help="where the models' report folders are")
     args = parser.parse_args()
     folder: Path = args.folder
-    sim = {n: r for n, _ in MODELS if (r := _load(folder / n / "sim" / "metrics.json")) is not None}
-    real = {n: r for n, _ in MODELS if (r := _load(folder / n / "real" / "metrics.json")) is not None}
+    sim = {n: r for n, *_ in MODELS if (r := _load(folder / n / "sim" / "metrics.json")) is not None}
+    real = {n: r for n, *_ in MODELS if (r := _load(folder / n / "real" / "metrics.json")) is not None}
     if not sim and not real:
         raise SystemExit(f"{folder}: no report of any model of MODELS; run the commands in {__file__} first")
 
     summary: dict[str, dict[str, Any]] = {}
-    for name, _ in MODELS:
+    for name, *_ in MODELS:
         s, r = sim.get(name), real.get(name)
         if s is None and r is None:
             continue
@@ -293,10 +299,9 @@ def main() -> None:
         "",
         "Models:",
         "",
-        *[f"- `{n}`: {what}" for n, what in MODELS if n in summary],
+        *[f"- `{n}`: {what}" for n, _, what in MODELS if n in summary],
         "",
-        "Commands (MODEL: `sphnet_small_sim`, `runs/small-robust-v1/best.pt`, `runs/small-robust/best.pt`, "
-        "`runs/small-robust-spread/best.pt`, `sphnet_hr128_sim`, `sphnet_hr128_spread_sim`):",
+        "Commands (MODEL: " + ", ".join(f"`{m}`" for _, m, _ in MODELS) + "):",
         "",
         "```",
         *COMMANDS,
