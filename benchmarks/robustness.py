@@ -77,6 +77,9 @@ COMMANDS = (
     "sphnet robustness --model MODEL data/sim-val --out docs/robustness/NAME/sim --threads 1",
     "sphnet robustness --model MODEL REAL --sweeps rotation,crop,beams,noise,dropout "
     "--out docs/robustness/NAME/real --threads 1",
+    "sphnet ceiling data/sim-val --dataset simulated --projections b32,b128 "
+    "--out docs/robustness/ceiling/sim",
+    "sphnet ceiling REAL --projections b32,b128 --out docs/robustness/ceiling/real",
     "python -m benchmarks.robustness",
 )
 
@@ -104,6 +107,11 @@ Reading:
   only and it has seen roll and pitch up to 30 deg, so rolled or pitched scans beyond that lose most of
   their accuracy, while the first model stays flat. Scans in arbitrary orientations need the first model
   or training with `augmentation.rotation: so3`.
+- The ceiling table bounds what any network can reach at a bandwidth: the per-point mIoU of oracle cell
+  labels through each decoder. The small presets reach about half of their bandwidth's kNN ceiling, on
+  the simulated and on the real scans alike; the real-scan target asks for more than two thirds of the
+  real frames' ceiling at bandwidth 32, which neither the data nor the learning rate comes near at that
+  budget, while the bundled models' bandwidth 128 raises the ceiling itself.
 - The weather-like corruptions (fog, snow) cost the first model almost everything and the second model a
   part; beams, noise and dropout barely matter to either.
 - The third bundled model reads each cell's depth spread besides its closest return. On the full simulated
@@ -343,6 +351,24 @@ def main() -> None:
             if table:
                 lines += [f"### {sweep} (real)", "", *table, ""]
         lines += [*_class_table(real, "real, per class"), ""]
+
+    ceilings = [(k, c) for k in ("sim", "real") if (c := _load(folder / "ceiling" / k / "ceiling.json"))]
+    if ceilings:
+        lines += [
+            "## Ceiling: oracle cell labels at each bandwidth",
+            "",
+            "Written by `sphnet ceiling` into `docs/robustness/ceiling/<sim|real>`: every cell labelled with "
+            "its closest point's true class, decoded to the points as inference does (point mIoU, percent).",
+            "",
+            "| scans | projection | cell | kNN | bilinear |",
+            "|---|---|---:|---:|---:|",
+        ]
+        for k, c in ceilings:
+            for row in c["rows"]:
+                d = row["decoders"]
+                cells = [percent(d[k]["miou"]) if k in d else "–" for k in ("cell", "knn", "bilinear")]
+                lines.append(_row(f"{k} ({row['data']})", [row["projection"], *cells]))
+        lines.append("")
 
     md = folder.parent / "robustness.md"
     with atomic_open(md, "w") as fh:
