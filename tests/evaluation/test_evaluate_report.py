@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,7 @@ def test_cli_evaluate_writes_metrics_md_and_json_with_point_and_cell_metrics(
     assert "point mIoU" in printed and "cell mIoU (grid cells" in printed
     md = (out / "metrics.md").read_text()
     assert "sensor hdl64e" in md and "sensor vlp16" in md and "vehicle IoU" in md
+    assert "where each raw class went" in md and "| 71 | trunk | vegetation |" in md
     report = json.loads((out / "metrics.json").read_text())
     assert set(report) == {"model", "datasets", "combined"}
     ((name, ds),) = report["datasets"].items()
@@ -49,6 +51,7 @@ def test_cli_evaluate_writes_metrics_md_and_json_with_point_and_cell_metrics(
     assert set(overall["point"]["iou"]) == {"vehicle", "person", "ground", "man-made", "vegetation"}
     for key in ("miou", "accuracy", "support", "matrix"):
         assert key in overall["point"] and key in overall["cell"]
+    assert ds["raw_classes"]["40"]["scored_as"] == "ground"
     assert set(ds["mean_seconds_per_scan"]) == {"reading", "sampling", "network", "back_projection", "total"}
 
 
@@ -63,6 +66,32 @@ def test_evaluate_point_metrics_equal_a_direct_confusion_matrix_of_the_predictio
     got = result.datasets[0].metrics.point_matrix()
     assert torch.equal(got.matrix, direct.matrix)
     assert got.labelled() == direct.labelled() > 0
+
+
+def test_evaluate_raw_class_breakdown_equals_direct_counts_and_sums_to_the_point_matrix(
+    ckpt: Path, sim_root: Path
+) -> None:
+    segmenter = Segmenter.from_checkpoint(ckpt, decoder="cell")
+    result = evaluate(segmenter, [sim_root], dataset="simulated")
+    breakdown = result.datasets[0].raw_classes
+    assert breakdown is not None
+    direct: Counter[tuple[int, int]] = Counter()
+    dataset = open_dataset("simulated", sim_root)
+    for sample in dataset:
+        scored = sample.labels > 0
+        pred = segmenter.segment(sample.points)
+        direct.update(zip(sample.scan.labels[scored].tolist(), pred[scored].tolist(), strict=True))
+    got = {(raw, c): int(n) for raw, row in breakdown.counts.items() for c, n in enumerate(row) if n}
+    assert got == dict(direct)
+    # the raw rows scored as one class add up to that class's row of the point confusion matrix
+    matrix = result.datasets[0].metrics.point_matrix().matrix.numpy()
+    summed = np.zeros_like(matrix)
+    for raw, row in breakdown.counts.items():
+        summed[dataset.label_map.table[raw]] += row
+    assert np.array_equal(summed, matrix)
+    report = breakdown.report()
+    assert report["71"]["name"] == "trunk" and report["71"]["scored_as"] == "vegetation"
+    assert sum(report["71"]["predicted"].values()) == int(breakdown.counts[71].sum())
 
 
 def test_evaluate_two_roots_gives_a_table_per_root_and_a_combined_one(

@@ -12,7 +12,9 @@ Cell metrics are on the grid cells (or range-image pixels) that hold a labelled 
 Output: one table per dataset root (a row per sensor and the root's pooled row), plus an ``all datasets``
 table with one row per root when several roots are given; ``metrics.md`` holds the tables and
 ``metrics.json`` the full reports (:meth:`SegmentationMetrics.report`: per-class IoU, support, confusion
-matrices, mIoU, accuracy, per group), the model, and the mean time per scan and stage.
+matrices, mIoU, accuracy, per group), the model, and the mean time per scan and stage. Each root also gets
+a :class:`RawClassBreakdown`: where the scored points of every raw dataset class went (a trunk or a pole
+that a five-class model calls person shows there, merged into vegetation and man-made in the IoU table).
 """
 
 from __future__ import annotations
@@ -25,11 +27,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from sphnet._io import atomic_open
+from sphnet._markdown import percent, table
 from sphnet._types import PathLike
 from sphnet.data.datasets import open_dataset
 from sphnet.data.formats.core import to_sensor_frame
-from sphnet.data.taxonomy import SPHNET5, Taxonomy
+from sphnet.data.taxonomy import SPHNET5, LabelMap, Taxonomy
 from sphnet.errors import ConfigError, InputFileError
 from sphnet.evaluation.metrics import SegmentationMetrics
 from sphnet.evaluation.score import (
@@ -42,7 +47,60 @@ from sphnet.evaluation.score import (
     score,
 )
 
-__all__ = ["DatasetEvaluation", "Evaluation", "evaluate"]
+__all__ = ["DatasetEvaluation", "Evaluation", "RawClassBreakdown", "evaluate"]
+
+
+@dataclass
+class RawClassBreakdown:
+    """Predicted classes of the scored points of each raw dataset class (ground truth > 0 after mapping).
+
+    ``counts[raw]`` is `[C]`: how many points of raw id ``raw`` were predicted as each class of
+    ``taxonomy``; ``label_map`` names the raw ids and the class each is scored as.
+    """
+
+    taxonomy: Taxonomy
+    label_map: LabelMap | None = None
+    counts: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def update(self, raw: np.ndarray, target: np.ndarray, pred: np.ndarray) -> None:
+        """Add one scan: raw ids `[N]`, mapped ground truth `[N]` (0 = not scored), predictions `[N]`."""
+        scored = np.asarray(target) > 0
+        ids, row = np.unique(np.asarray(raw, dtype=np.int64)[scored], return_inverse=True)
+        c = self.taxonomy.num_classes
+        flat = np.bincount(row * c + np.asarray(pred, dtype=np.int64)[scored], minlength=len(ids) * c)
+        for raw_id, counts in zip(ids.tolist(), flat.reshape(len(ids), c), strict=True):
+            self.counts[raw_id] = self.counts.get(raw_id, 0) + counts
+
+    def _scored_as(self, raw: int) -> str:
+        cls = None if self.label_map is None else self.label_map.table.get(raw, self.label_map.default)
+        return "?" if cls is None else self.taxonomy.class_names[cls]
+
+    def _name(self, raw: int) -> str:
+        return "" if self.label_map is None else self.label_map.raw_names.get(raw, "")
+
+    def to_markdown(self, title: str) -> str:
+        """One row per raw id: its name, the class it is scored as, its points, the share predicted as each
+        class (percent of the row)."""
+        names = self.taxonomy.class_names[1:]
+        rows = []
+        for raw in sorted(self.counts):
+            n = self.counts[raw]
+            total = int(n.sum())
+            shares = [percent(x / total) for x in n[1:]]
+            rows.append([str(raw), self._name(raw), self._scored_as(raw), str(total), *shares])
+        header = ["raw id", "name", "scored as", "points", *(f"-> {c}" for c in names)]
+        return "\n".join([f"### {title}: where each raw class went", "", *table(header, rows), ""])
+
+    def report(self) -> dict[str, Any]:
+        """JSON-safe: raw id -> name, scored-as class and predicted-class counts by class name."""
+        return {
+            str(raw): {
+                "name": self._name(raw),
+                "scored_as": self._scored_as(raw),
+                "predicted": dict(zip(self.taxonomy.class_names, (int(x) for x in n), strict=True)),
+            }
+            for raw, n in sorted(self.counts.items())
+        }
 
 
 @dataclass
@@ -53,6 +111,7 @@ class DatasetEvaluation:
         name: label of the root in tables (``<adapter>:<folder name>``).
         root: the dataset root.
         metrics: groups = the sensors of the root; ``overall`` = the whole root.
+        raw_classes: the predicted classes of each raw class of the root (None: not collected).
         scans: scans scored; skipped: scans without labels (not scored), listed in ``unlabelled``.
         failures: scans that could not be read or segmented (``evaluate(..., fail_fast=False)``).
         timings: summed over the scored scans.
@@ -61,6 +120,7 @@ class DatasetEvaluation:
     name: str
     root: Path
     metrics: SegmentationMetrics
+    raw_classes: RawClassBreakdown | None = None
     scans: int = 0
     skipped: int = 0
     timings: InferenceTimings = field(default_factory=InferenceTimings)
@@ -69,13 +129,15 @@ class DatasetEvaluation:
 
     def to_markdown(self) -> str:
         """The root's table (sensor rows and the pooled row), and what was not scored."""
-        table = self.metrics.to_markdown(title=f"{self.name} ({self.root})")
+        tables = self.metrics.to_markdown(title=f"{self.name} ({self.root})")
+        if self.raw_classes is not None and self.raw_classes.counts:
+            tables += "\n" + self.raw_classes.to_markdown(self.name)
         notes = []
         if self.skipped:
             notes.append(f"{self.skipped} scan(s) without labels not scored")
         if self.failures:
             notes.append(f"{len(self.failures)} scan(s) could not be read or segmented")
-        return table if not notes else f"{table}\n{self.scans} scan(s) scored; {'; '.join(notes)}.\n"
+        return tables if not notes else f"{tables}\n{self.scans} scan(s) scored; {'; '.join(notes)}.\n"
 
 
 @dataclass
@@ -117,6 +179,7 @@ class Evaluation:
                     "failed_scans": [{"source": f.source, "reason": f.reason} for f in d.failures],
                     "mean_seconds_per_scan": per_scan(d.timings, d.scans),
                     **d.metrics.report(),
+                    **({} if d.raw_classes is None else {"raw_classes": d.raw_classes.report()}),
                 }
                 for d in self.datasets
             },
@@ -224,10 +287,13 @@ def evaluate(
     results: list[DatasetEvaluation] = []
     for root, name in zip(roots, _root_names(dataset, roots), strict=True):
         ds = open_dataset(dataset, root, split=split, taxonomy=taxonomy, **dataset_options)
-        result = DatasetEvaluation(name=name, root=root, metrics=SegmentationMetrics.of(taxonomy))
+        raw_classes = RawClassBreakdown(taxonomy, ds.label_map)
+        result = DatasetEvaluation(
+            name=name, root=root, metrics=SegmentationMetrics.of(taxonomy), raw_classes=raw_classes
+        )
         count = len(ds) if max_scans is None else min(len(ds), max_scans)
         loop = ScoreLoop(fail_fast=fail_fast)
-        for _ in score(
+        for sample, prediction in score(
             predictor,
             _in_sensor_frame(loop.read(ds, range(count)), sensor_origin, loop),
             result.metrics,
@@ -236,7 +302,8 @@ def evaluate(
             progress=f"evaluate {name}" if progress else None,
             total=count,
         ):
-            pass
+            if sample.scan.labels is not None:
+                raw_classes.update(sample.scan.labels, sample.labels, prediction.labels)
         result.scans, result.skipped, result.timings = loop.scans, loop.skipped, loop.timings
         result.unlabelled, result.failures = loop.unlabelled, loop.failures
         if result.scans == 0 and not result.failures:
