@@ -47,14 +47,27 @@ pictures: install
 SPHNET := $(VENV)/bin/sphnet
 SIM := $(SPHNET) simulate --quiet --threads 1
 BUNDLED := src/sphnet/weights/sphnet_hr128_spread_sim.pt
-bundled-model: install
-	$(SIM) --sensor hdl64e,vlp16,os1_64 --scans 100 --seed 0 --out data/sim-train
-	$(SIM) --sensor hdl64e,vlp16,os1_64 --randomize mount --scans 50 --seed 200 --out data/sim-mount
-	$(SIM) --randomize sensor,mount --scans 300 --seed 100 --out data/sim-random
-	$(SIM) --randomize sensor,mount --scene offroad --scans 150 --seed 300 --out data/sim-offroad
-	$(SIM) --sensor hdl64e,vlp16,os1_64 --scans 8 --seed 1000 --out data/sim-val
-	$(SIM) --sensor pandora40,hdl32e,waymo_top --scans 8 --seed 2000 --out data/sim-unseen
-	$(SIM) --sensor hdl64e --pitch-deg 12 --scans 8 --seed 1000 --out data/sim-tilted
+# One target per data folder (phony: always simulated afresh), so that `make -j7 bundled-data` writes them
+# side by side (benchmarks/device_session.sh does, on the device machine).
+BUNDLED_DATA := data/sim-train data/sim-mount data/sim-random data/sim-offroad data/sim-val data/sim-unseen \
+	data/sim-tilted
+.PHONY: bundled-data $(BUNDLED_DATA)
+data/sim-train: install
+	$(SIM) --sensor hdl64e,vlp16,os1_64 --scans 100 --seed 0 --out $@
+data/sim-mount: install
+	$(SIM) --sensor hdl64e,vlp16,os1_64 --randomize mount --scans 50 --seed 200 --out $@
+data/sim-random: install
+	$(SIM) --randomize sensor,mount --scans 300 --seed 100 --out $@
+data/sim-offroad: install
+	$(SIM) --randomize sensor,mount --scene offroad --scans 150 --seed 300 --out $@
+data/sim-val: install
+	$(SIM) --sensor hdl64e,vlp16,os1_64 --scans 8 --seed 1000 --out $@
+data/sim-unseen: install
+	$(SIM) --sensor pandora40,hdl32e,waymo_top --scans 8 --seed 2000 --out $@
+data/sim-tilted: install
+	$(SIM) --sensor hdl64e --pitch-deg 12 --scans 8 --seed 1000 --out $@
+bundled-data: $(BUNDLED_DATA)
+bundled-model: bundled-data
 	OMP_NUM_THREADS=1 $(VENV)/bin/torchrun --nproc_per_node=2 -m sphnet.cli train configs/bundled.yaml --quiet
 	$(SPHNET) export runs/bundled/best.pt $(BUNDLED)
 	$(SPHNET) evaluate --model $(BUNDLED) data/sim-val data/sim-unseen data/sim-tilted \

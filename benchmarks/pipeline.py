@@ -40,7 +40,8 @@ PRESETS = {
 }  # preset -> batch size (the configs' batch sizes: small-sim 4, paper 5-6)
 
 
-def _scans(root: Path, count: int) -> list[Path]:
+def hdl64e_scans(root: Path, count: int) -> list[Path]:
+    """``count`` simulated urban HDL-64E scans (seed 3) written under ``root``; their .bin paths in order."""
     write_dataset(root, ["hdl64e"], scene="urban", scans=count, seed=3, progress=False)
     return sorted((root / "sequences" / "00" / "velodyne").glob("*.bin"))
 
@@ -56,7 +57,7 @@ def train_case(preset: str, batch: int, steps: int) -> dict[str, float]:
     label_map = load_label_map("semantickitti")
     with tempfile.TemporaryDirectory() as tmp:
         grids, targets = [], []
-        for path in _scans(Path(tmp), batch):
+        for path in hdl64e_scans(Path(tmp), batch):
             scan = read_scan(path)
             encoded = projection.encode(scan.points, label_map.map(scan.labels).astype(np.int64))
             grids.append(encoded.input)
@@ -83,7 +84,7 @@ def train_case(preset: str, batch: int, steps: int) -> dict[str, float]:
     }
 
 
-def _segment_timings(segmenter: Segmenter, paths: list[Path]) -> dict[str, float]:
+def segment_timings(segmenter: Segmenter, paths: list[Path]) -> dict[str, float]:
     """Minimum over ``paths[1:]`` of each part of ``segment_file``'s time split (``paths[0]`` warms up)."""
     segmenter.segment_file(paths[0])  # warm-up: tables and plans
     rows = [segmenter.segment_file(path).prediction.timings.to_dict() for path in paths[1:]]
@@ -98,7 +99,7 @@ def inference_case(preset: str, scans: int) -> dict[str, float]:
         save_checkpoint(
             ckpt, model={"name": preset, "kwargs": {}}, state_dict=model.state_dict(), projection=projection
         )
-        best = _segment_timings(Segmenter.from_checkpoint(ckpt), _scans(Path(tmp) / "data", scans + 1))
+        best = segment_timings(Segmenter.from_checkpoint(ckpt), hdl64e_scans(Path(tmp) / "data", scans + 1))
     best.update(preset=preset, bandwidth=model.config.input_bandwidth)
     return best
 
@@ -109,11 +110,11 @@ def bundled_inference(scans: int) -> list[dict[str, float | str]]:
     torch.set_num_threads(1)
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            paths = _scans(Path(tmp) / "data", scans + 1)
+            paths = hdl64e_scans(Path(tmp) / "data", scans + 1)
             rows = []
             for name in available_weights():
                 segmenter = Segmenter.from_checkpoint(name)
-                row = _segment_timings(segmenter, paths)
+                row = segment_timings(segmenter, paths)
                 rows.append({**row, "model": name, "decoder": segmenter.decoder})
     finally:
         torch.set_num_threads(threads)
