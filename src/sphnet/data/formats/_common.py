@@ -63,6 +63,13 @@ class LabelArrays(NamedTuple):
 # ---- reading
 
 
+def coordinate_dtype(dtype: np.dtype) -> type[np.floating]:
+    """The dtype coordinates stored as ``dtype`` are read in: float64 for a float of 8 bytes or more in
+    either byte order (a big-endian ``>f8`` is as precise as a native double), float32 otherwise."""
+    dtype = np.dtype(dtype)
+    return np.float64 if dtype.kind == "f" and dtype.itemsize >= 8 else np.float32
+
+
 def read_bytes(path: Path) -> bytes:
     """The whole file; refuses an unreadable or empty one (:class:`InputFileError`)."""
     try:
@@ -116,7 +123,7 @@ def split_fields(
     (first of :data:`LABEL_FIELDS` / :data:`INSTANCE_FIELDS` present), the rest features (padding ``_``
     skipped). ``what`` names the format in error messages."""
     xyz = np.stack([np.asarray(arrays[a]).reshape(-1) for a in ("x", "y", "z")], axis=1)
-    xyz = xyz if xyz.dtype == np.float64 else xyz.astype(np.float32)
+    xyz = xyz.astype(coordinate_dtype(xyz.dtype), copy=False)
     labels = instances = None
     lname = next((f for f in LABEL_FIELDS if f in arrays), None)
     iname = next((f for f in INSTANCE_FIELDS if f in arrays), None)
@@ -138,7 +145,9 @@ def split_fields(
             continue
         a = np.asarray(arr)
         a = a.reshape(a.shape[0]) if a.ndim == 2 and a.shape[1] == 1 else a
-        features[name] = a.astype(np.float32) if a.dtype.kind == "f" and a.dtype != np.float64 else a.copy()
+        # native byte order; doubles (timestamps) stay float64 whatever their byte order
+        native = a.dtype.newbyteorder("=")
+        features[name] = a.astype(coordinate_dtype(a.dtype) if a.dtype.kind == "f" else native)
     return DecodedScan(xyz, features, labels, instances, meta)
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from sphnet.data.formats._common import DecodedScan, LabelArrays, PathLike
+from sphnet.data.formats._common import DecodedScan, LabelArrays, PathLike, coordinate_dtype
 from sphnet.data.formats.registry import label_file_format, point_format, point_format_of, scan_stem
 from sphnet.errors import InputArrayError, InputFileError, UnknownFormatError
 
@@ -229,7 +229,7 @@ def finish_scan(path: PathLike, decoded: DecodedScan) -> Scan:
     n = xyz.shape[0]
     if n == 0:
         raise InputFileError(path, "contains no points")
-    xyz = np.asarray(xyz, dtype=np.float64 if xyz.dtype == np.float64 else np.float32)
+    xyz = np.asarray(xyz, dtype=coordinate_dtype(xyz.dtype))
     finite = np.isfinite(xyz).all(axis=1)
     n_nonfinite = int(n - finite.sum())
     if decoded.headerless:

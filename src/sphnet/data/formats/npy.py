@@ -18,6 +18,7 @@ from sphnet.data.formats._common import (
     as_per_point,
     as_points,
     check_nonempty,
+    coordinate_dtype,
     read_head,
 )
 from sphnet.errors import InputArrayError, InputFileError
@@ -57,7 +58,7 @@ def read_npy(path: Path) -> DecodedScan:
             "expected a numeric array [N, 3|4|5] (x, y, z[, intensity[, label]]), "
             f"got {arr.dtype} {arr.shape}",
         )
-    xyz = arr[:, :3].astype(np.float64 if arr.dtype == np.float64 else np.float32)
+    xyz = arr[:, :3].astype(coordinate_dtype(arr.dtype))
     features = {"intensity": arr[:, 3].astype(np.float32)} if arr.shape[1] >= 4 else {}
     labels = None
     if arr.shape[1] == 5:

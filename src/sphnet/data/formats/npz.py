@@ -19,6 +19,7 @@ from sphnet.data.formats._common import (
     as_per_point,
     as_points,
     check_nonempty,
+    coordinate_dtype,
     read_head,
 )
 from sphnet.errors import InputArrayError, InputFileError
@@ -82,7 +83,7 @@ def read_npz(path: Path) -> DecodedScan:
         elif arr.ndim >= 1 and arr.shape[0] != n and name == "intensity":
             raise InputFileError(path, f"'intensity' has {arr.shape[0]} rows, points have {n}")
     return DecodedScan(
-        pts.astype(np.float64 if pts.dtype == np.float64 else np.float32),
+        pts.astype(coordinate_dtype(pts.dtype)),
         features,
         None if labels is None else labels.astype(np.int64),
         None if instances is None else instances.astype(np.int64),

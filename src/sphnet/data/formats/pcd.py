@@ -3,7 +3,10 @@
 
 Header lines ``FIELDS / SIZE / TYPE / COUNT / WIDTH / HEIGHT / POINTS / DATA``, then the body: ``ascii``
 (one row per point), ``binary`` (packed little-endian records) or ``binary_compressed`` (uint32 compressed
-and uncompressed sizes, then one LZF block holding every field's values in turn, as PCL writes it).
+and uncompressed sizes, then one LZF block holding every field's values in turn, as PCL writes it). PCL's
+``binary`` writer stretches the file with zero bytes to a page more than the records (a file of
+``getpagesize() + POINTS x record`` bytes); such a zero tail, shorter than :data:`PCL_PADDING_MAX` bytes, is
+ignored, as PCL's reader ignores it (a ``binary_compressed`` body is read to the size its prefix gives).
 Fields ``x y z`` are the points; a ``label`` / ``instance`` field (see ``_common.LABEL_FIELDS``) the labels;
 the others features.
 """
@@ -30,10 +33,14 @@ from sphnet.data.formats._common import (
 )
 from sphnet.errors import ConfigError, InputArrayError, InputFileError, OptionalDependencyError
 
-__all__ = ["PCD_DATA", "lzf_compress", "lzf_decompress", "read_pcd", "write_pcd"]
+__all__ = ["PCD_DATA", "PCL_PADDING_MAX", "lzf_compress", "lzf_decompress", "read_pcd", "write_pcd"]
 
 #: The body encodings of PCD v0.7 (the ``DATA`` header line; ``data=`` of :func:`write_pcd`).
 PCD_DATA = ("ascii", "binary", "binary_compressed")
+#: Longest zero tail after a ``binary`` body that is taken for PCL's page padding (bytes): PCL writes a file
+#: of one page (4 KiB, 16 KiB or 64 KiB, by the machine) plus the records, so the tail is a page less the
+#: header.
+PCL_PADDING_MAX = 65536
 
 _PCD_TYPES = {
     ("F", 4): "<f4",
@@ -117,6 +124,13 @@ def _pcd_columns(h: _PcdHeader) -> list[tuple[str, str, int]]:
     return [(f, _PCD_TYPES[(t, s)], c) for f, s, t, c in rows]
 
 
+def _is_pcl_padding(body: bytes, size: int) -> bool:
+    """Whether the bytes of ``body`` after its first ``size`` are PCL's page padding: fewer than
+    :data:`PCL_PADDING_MAX`, all zero."""
+    tail = body[size:]
+    return len(tail) < PCL_PADDING_MAX and not tail.strip(b"\0")
+
+
 def read_pcd(path: Path) -> DecodedScan:
     """Points, labels and features of a PCD file (any of :data:`PCD_DATA`); metadata ``pcd_data``.
 
@@ -131,14 +145,22 @@ def read_pcd(path: Path) -> DecodedScan:
     arrays: dict[str, np.ndarray] = {}
     if h.data == "binary":
         record = sum(np.dtype(dt).itemsize * c for _, dt, c in cols)
-        if len(body) != n * record:  # before numpy builds the record type: a huge COUNT cannot be one
+        size = n * record  # checked before numpy builds the record type: a huge COUNT cannot be one
+        if len(body) < size:
             raise InputFileError(
                 path,
-                f"PCD binary body has {len(body)} bytes, expected POINTS {n} x "
-                f"{record} = {n * record}; truncated file?",
+                f"PCD binary body has {len(body)} bytes, expected POINTS {n} x {record} = {size}; "
+                "truncated file?",
+            )
+        if len(body) > size and not _is_pcl_padding(body, size):
+            raise InputFileError(
+                path,
+                f"PCD binary body has {len(body)} bytes, expected POINTS {n} x {record} = {size}; the "
+                f"{len(body) - size} bytes after the records are not the zero padding (under "
+                f"{PCL_PADDING_MAX} bytes) PCL writes: wrong SIZE, COUNT or POINTS in the header?",
             )
         dtype = np.dtype([(f"f{i}", dt, (c,)) for i, (_, dt, c) in enumerate(cols)])
-        rec = np.frombuffer(body, dtype=dtype)
+        rec = np.frombuffer(body, dtype=dtype, count=n)
         for i, (name, _, _) in enumerate(cols):
             arrays[name] = rec[f"f{i}"]
     elif h.data == "binary_compressed":
