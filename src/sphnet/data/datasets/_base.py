@@ -18,6 +18,15 @@ from sphnet.errors import ConfigError, InputFileError
 PathLike = str | os.PathLike[str]
 
 
+def visible_files(folder: Path, pattern: str) -> list[Path]:
+    """The files of ``folder`` matching the glob ``pattern``, sorted, without hidden ones.
+
+    Names starting with ``.`` are left out: macOS writes an AppleDouble ``._NAME`` beside every file it
+    copies to a non-Apple file system (``._000000.bin``), and such files are not scans.
+    """
+    return sorted(p for p in folder.glob(pattern) if not p.name.startswith(".") and p.is_file())
+
+
 @dataclass
 class Sample:
     """One scan of a dataset, ready for projection.

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from sphnet.data.datasets._base import LidarDataset, PathLike
+from sphnet.data.datasets._base import LidarDataset, PathLike, visible_files
 from sphnet.data.formats import Scan, read_scan
 from sphnet.data.taxonomy import LabelMap, load_label_map
 from sphnet.errors import InputFileError, OptionalDependencyError
@@ -125,7 +125,7 @@ class A2D2Dataset(LidarDataset):
             if _norm(cname) not in index:
                 raise InputFileError(self.root / "class_list.json", f"unknown A2D2 class name {cname!r}")
             self._colour_ids[code] = index[_norm(cname)]
-        for npz in sorted(self.root.glob("*/lidar/cam_*/*.npz")):
+        for npz in visible_files(self.root, "*/lidar/cam_*/*.npz"):
             view = npz.parent.name[len("cam_") :]
             if cameras is not None and view not in cameras:
                 continue

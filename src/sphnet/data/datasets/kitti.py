@@ -12,9 +12,10 @@ record per scan, ``sensors/XXXXXX.yaml``; it is read into ``scan.metadata["scan_
 from __future__ import annotations
 
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any, ClassVar
 
-from sphnet.data.datasets._base import LidarDataset, PathLike
+from sphnet.data.datasets._base import LidarDataset, PathLike, visible_files
 from sphnet.data.formats import Scan, read_scan
 from sphnet.data.sensors import read_scan_sensors, read_sensor_yaml
 from sphnet.data.taxonomy import LabelMap
@@ -27,14 +28,44 @@ def _seq_names(ids: Iterable[int | str]) -> list[str]:
     return [f"{s:02d}" if isinstance(s, int) else str(s) for s in ids]
 
 
+def _match_sequences(wanted: list[str], present: list[str]) -> list[str]:
+    """The present folder of every wanted sequence name: the folder of that name, else the one with the
+    same number (``8`` for ``08``, ``08`` for ``8``). A name without such a folder is kept as it is."""
+    by_number = {int(p): p for p in present if p.isdigit()}
+    return [w if w in present or not w.isdigit() else by_number.get(int(w), w) for w in wanted]
+
+
+def _sequence_root(root: Path) -> Path | None:
+    """The folder holding the sequence folders: ``ROOT/sequences`` or ``ROOT/dataset/sequences`` (the
+    official zip's layout); None when there is neither."""
+    for candidate in (root / "sequences", root / "dataset" / "sequences"):
+        if candidate.is_dir():
+            return candidate
+    return None
+
+
+def _root_hint(root: Path) -> str:
+    """What to pass instead when ``root`` is a level of the SemanticKITTI tree below the dataset root."""
+    if (root / "velodyne").is_dir():
+        return (
+            f"; {root} is one sequence folder: pass the folder holding sequences/ "
+            f"({root.parent.parent}) with --split or sequences=['{root.name}']"
+        )
+    if root.is_dir() and any((p / "velodyne").is_dir() for p in root.iterdir() if p.is_dir()):
+        return f"; {root} holds the sequence folders: pass the folder holding it ({root.parent})"
+    return ""
+
+
 class KittiLayoutDataset(LidarDataset):
     """Scans in ``ROOT/sequences/<seq>/velodyne/*.bin``, labels in ``.../labels/*.label``.
 
     Args:
-        root: dataset root (the folder holding ``sequences/``; ``ROOT/dataset/sequences`` also works).
+        root: dataset root (the folder holding ``sequences/``; ``ROOT/dataset/sequences`` also works). The
+            ``sequences`` folder itself or one sequence folder is refused with the root to pass instead.
         split: a named split of ``split_sequences`` or ``"all"`` (every sequence folder present).
         sequences: explicit sequence folder names (ints are written ``%02d``) or ``"all"``; overrides
-            ``split``. Any folder name is accepted.
+            ``split``. Any folder name is accepted; a number also finds a folder written without (or
+            with) the leading zero (``08`` finds ``8``).
         label_map: raw -> class map (name, YAML path or LabelMap).
         require_labels: raise if a listed scan has no label file (default False: such scans, e.g. the
             test split, yield ``labels=None``).
@@ -52,12 +83,12 @@ class KittiLayoutDataset(LidarDataset):
         require_labels: bool = False,
     ) -> None:
         super().__init__(root, split, label_map=label_map)
-        seq_root = self.root / "sequences"
-        if not seq_root.is_dir() and (self.root / "dataset" / "sequences").is_dir():
-            seq_root = self.root / "dataset" / "sequences"
-        if not seq_root.is_dir():
+        seq_root = _sequence_root(self.root)
+        if seq_root is None:
             raise InputFileError(
-                self.root, f"{self.name}: no 'sequences' folder (expected ROOT/sequences/NN/velodyne/*.bin)"
+                self.root,
+                f"{self.name}: no 'sequences' folder (expected ROOT/sequences/NN/velodyne/*.bin)"
+                + _root_hint(self.root),
             )
         present = sorted(p.name for p in seq_root.iterdir() if (p / "velodyne").is_dir())
         if sequences is not None:
@@ -73,6 +104,7 @@ class KittiLayoutDataset(LidarDataset):
                 f"{self.name}: unknown split '{split}'; known: "
                 f"{', '.join(['all', *self.split_sequences])}, or pass sequences=[...]"
             )
+        wanted = _match_sequences(wanted, present)
         missing = [s for s in wanted if s not in present]
         if missing:
             shown = ", ".join(present) or "none"
@@ -88,7 +120,7 @@ class KittiLayoutDataset(LidarDataset):
             folder = seq_root / seq
             config = folder / "sensor.yaml"
             self._sensor_config[seq] = read_sensor_yaml(config) if config.is_file() else None
-            for scan in sorted((folder / "velodyne").glob("*.bin")):
+            for scan in visible_files(folder / "velodyne", "*.bin"):
                 label = folder / "labels" / (scan.stem + ".label")
                 if require_labels and not label.is_file():
                     raise InputFileError(label, f"{self.name}: label file missing for scan {scan}")

@@ -31,7 +31,35 @@ def _load_table(path: Path) -> list[dict[str, Any]]:
         raise InputFileError(path, f"nuScenes table is not valid JSON ({err})") from err
     if not isinstance(doc, list):
         raise InputFileError(path, "nuScenes table must be a JSON list of records")
+    for i, rec in enumerate(doc):
+        if not isinstance(rec, dict):
+            raise InputFileError(path, f"record {i}: expected a JSON object, got {type(rec).__name__}")
     return doc
+
+
+def _field(path: Path, index: int, rec: dict[str, Any], key: str, kind: type | tuple[type, ...]) -> Any:
+    """``rec[key]`` of record ``index`` of the table ``path``, checked to be of type ``kind``.
+
+    Raises:
+        InputFileError: the field is missing or of another type (naming the table, record and field).
+    """
+    names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+    if key not in rec:
+        raise InputFileError(path, f"record {index} has no '{key}' field (expected {names})")
+    value = rec[key]
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+        raise InputFileError(
+            path, f"record {index}: field '{key}' must be {names}, got {type(value).__name__} {value!r}"
+        )
+    return value
+
+
+def _column(path: Path, key: str, value_key: str) -> dict[str, Any]:
+    """``{rec[key]: rec[value_key]}`` over the table ``path`` (both fields strings)."""
+    return {
+        _field(path, i, r, key, str): _field(path, i, r, value_key, str)
+        for i, r in enumerate(_load_table(path))
+    }
 
 
 class NuScenesDataset(LidarDataset):
@@ -42,7 +70,8 @@ class NuScenesDataset(LidarDataset):
         split: ``all`` (every keyframe of ``version`` with a lidarseg file), or an official split name
             (``train``, ``val``, ``test``, ``mini_train``, ``mini_val``) when the nuScenes devkit is
             installed (its scene lists are not shipped with sphnet); otherwise pass ``scenes=``.
-        version: table folder; the first of v1.0-trainval, v1.0-mini, v1.0-test present when None.
+        version: table folder; when None, the first of v1.0-trainval, v1.0-mini, v1.0-test present (with
+            ``labelled_only``, the first of them that holds ``lidarseg.json``, if any does).
         scenes: scene names (``scene-0061``) to keep; overrides ``split``.
         labelled_only: list only keyframes that have a lidarseg file (default True); with False, every
             LIDAR_TOP keyframe is listed and unlabelled ones yield ``labels=None``.
@@ -66,20 +95,19 @@ class NuScenesDataset(LidarDataset):
     ) -> None:
         super().__init__(root, split, label_map=label_map)
         if version is None:
-            version = next((v for v in _VERSIONS if (self.root / v).is_dir()), None)
+            present = [v for v in _VERSIONS if (self.root / v).is_dir()]
+            labelled = [v for v in present if (self.root / v / "lidarseg.json").is_file()]
+            version = next(iter(labelled if labelled_only and labelled else present), None)
             if version is None:
                 raise InputFileError(
                     self.root, f"nuScenes: no table folder ({', '.join(_VERSIONS)}) in the root"
                 )
         self.version = version
         tables = self.root / version
-        sample_data = _load_table(tables / "sample_data.json")
+        sample_data_path = tables / "sample_data.json"
+        sample_data = _load_table(sample_data_path)
         lidarseg_path = tables / "lidarseg.json"
-        lidarseg = (
-            {r["sample_data_token"]: r["filename"] for r in _load_table(lidarseg_path)}
-            if lidarseg_path.is_file()
-            else {}
-        )
+        lidarseg = _column(lidarseg_path, "sample_data_token", "filename") if lidarseg_path.is_file() else {}
         if labelled_only and not lidarseg:
             raise InputFileError(
                 lidarseg_path,
@@ -89,16 +117,18 @@ class NuScenesDataset(LidarDataset):
         keep_scenes = self._scene_filter(tables, split, scenes)
         sample_scene: dict[str, str] = {}
         if keep_scenes is not None:
-            scene_name = {r["token"]: r["name"] for r in _load_table(tables / "scene.json")}
+            scene_name = _column(tables / "scene.json", "token", "name")
             sample_scene = {
-                r["token"]: scene_name.get(r["scene_token"], "") for r in _load_table(tables / "sample.json")
+                token: scene_name.get(scene, "")
+                for token, scene in _column(tables / "sample.json", "token", "scene_token").items()
             }
         rows = []
-        for rec in sample_data:
+        for i, rec in enumerate(sample_data):
             filename = str(rec.get("filename", ""))
             if not (rec.get("is_key_frame") and filename.startswith("samples/LIDAR_TOP/")):
                 continue
-            token = rec["token"]
+            token = _field(sample_data_path, i, rec, "token", str)
+            timestamp = _field(sample_data_path, i, rec, "timestamp", int) if "timestamp" in rec else 0
             if labelled_only and token not in lidarseg:
                 continue
             if keep_scenes is not None and sample_scene.get(rec.get("sample_token", "")) not in keep_scenes:
@@ -106,7 +136,7 @@ class NuScenesDataset(LidarDataset):
             label = lidarseg.get(token)
             rows.append(
                 (
-                    int(rec.get("timestamp", 0)),
+                    timestamp,
                     token,
                     self.root / filename,
                     None if label is None else self.root / label,

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from sphnet.data.datasets._base import LidarDataset, PathLike
+from sphnet.data.datasets._base import LidarDataset, PathLike, visible_files
 from sphnet.data.formats import Scan, read_scan
 from sphnet.data.taxonomy import LabelMap
 from sphnet.errors import InputFileError
@@ -37,7 +37,7 @@ class PcUrbanDataset(LidarDataset):
                 f"pcurban: segment folder(s) with PLY/ missing: {', '.join(missing) or '(none present)'}",
             )
         for seg in wanted:
-            for ply in sorted((self.root / seg / "PLY").glob("*.ply")):
+            for ply in visible_files(self.root / seg / "PLY", "*.ply"):
                 label = self.root / seg / "Label" / f"{ply.stem}Label.txt"
                 self._items.append((seg, ply, label if label.is_file() else None))
 

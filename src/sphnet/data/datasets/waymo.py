@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from sphnet.data.datasets._base import LidarDataset, PathLike
+from sphnet.data.datasets._base import LidarDataset, PathLike, visible_files
 from sphnet.data.formats import DecodedScan, Scan, finish_scan
 from sphnet.data.taxonomy import LabelMap
 from sphnet.errors import ConfigError, InputFileError, OptionalDependencyError
@@ -53,6 +53,31 @@ def _pyarrow() -> Any:
     except ImportError as err:
         raise OptionalDependencyError("pyarrow", "waymo", "reading Waymo Open v2 parquet files") from err
     return pq
+
+
+def _read_parquet(path: Path, columns: list[str], filters: list[tuple[str, str, int]] | None = None) -> Any:
+    """The ``columns`` of the Waymo v2 parquet file ``path`` (rows matching ``filters``) as a table.
+
+    Raises:
+        InputFileError: the file is missing, is not a readable parquet file, or lacks one of ``columns``
+            (naming the file and the columns it was expected to hold).
+    """
+    pq = _pyarrow()
+    if not path.is_file():
+        raise InputFileError(path, "waymo: no such parquet file (expected beside the lidar/ file)")
+    try:
+        names = set(pq.read_schema(path).names)
+    except (OSError, ValueError) as err:
+        raise InputFileError(path, f"waymo parquet cannot be read ({err})") from err
+    absent = [c for c in columns if c not in names]
+    if absent:
+        raise InputFileError(
+            path, f"waymo: not a Waymo v2 {path.parent.name} file, no column(s) {', '.join(absent)}"
+        )
+    try:
+        return pq.read_table(path, columns=columns, filters=filters)
+    except (OSError, KeyError, ValueError) as err:
+        raise InputFileError(path, f"waymo parquet cannot be read ({err})") from err
 
 
 def range_image_to_points(
@@ -124,30 +149,26 @@ class WaymoDataset(LidarDataset):
         if frame not in ("sensor", "vehicle"):
             raise ConfigError(f"waymo: frame must be 'sensor' or 'vehicle', got {frame!r}")
         self.frame = frame
-        pq = _pyarrow()
+        _pyarrow()
         base = self.root / _SPLITS[split]
         lidar_dir = base / "lidar"
         if not lidar_dir.is_dir():
             raise InputFileError(lidar_dir, "waymo: no lidar/ folder of parquet files")
-        for lidar_file in sorted(lidar_dir.glob("*.parquet")):
+        for lidar_file in visible_files(lidar_dir, "*.parquet"):
             seg_file = base / "lidar_segmentation" / lidar_file.name
             source = seg_file if labelled_only else lidar_file
             if labelled_only and not seg_file.is_file():
                 continue
-            table = pq.read_table(source, columns=[_KEY_TS, _KEY_LASER])
+            table = _read_parquet(source, [_KEY_TS, _KEY_LASER])
             ts = np.asarray(table.column(_KEY_TS).to_numpy())
             laser = np.asarray(table.column(_KEY_LASER).to_numpy())
             for t in sorted(set(ts[laser == TOP_LASER].tolist())):
                 self._items.append((lidar_file.stem, base, int(t)))
 
     def _row(self, path: Path, timestamp: int, columns: list[str]) -> dict[str, Any]:
-        pq = _pyarrow()
-        try:
-            table = pq.read_table(
-                path, columns=columns, filters=[(_KEY_TS, "=", timestamp), (_KEY_LASER, "=", TOP_LASER)]
-            )
-        except (OSError, KeyError, ValueError) as err:
-            raise InputFileError(path, f"waymo parquet cannot be read ({err})") from err
+        table = _read_parquet(
+            path, columns, filters=[(_KEY_TS, "=", timestamp), (_KEY_LASER, "=", TOP_LASER)]
+        )
         if table.num_rows != 1:
             raise InputFileError(
                 path, f"waymo: expected one TOP-lidar row at {timestamp}, found {table.num_rows}"
@@ -160,14 +181,13 @@ class WaymoDataset(LidarDataset):
         row = self._row(lidar_path, ts, [f"{_RI}.values", f"{_RI}.shape"])
         ri = np.asarray(row[f"{_RI}.values"], dtype=np.float32).reshape(row[f"{_RI}.shape"])
         cal_path = base / "lidar_calibration" / f"{segment}.parquet"
-        pq = _pyarrow()
         cols = [
             f"{_CAL}.extrinsic.transform",
             f"{_CAL}.beam_inclination.values",
             f"{_CAL}.beam_inclination.min",
             f"{_CAL}.beam_inclination.max",
         ]
-        cal = pq.read_table(cal_path, columns=cols, filters=[(_KEY_LASER, "=", TOP_LASER)])
+        cal = _read_parquet(cal_path, cols, filters=[(_KEY_LASER, "=", TOP_LASER)])
         if cal.num_rows < 1:
             raise InputFileError(cal_path, "waymo: no TOP-lidar calibration")
         c = {k: cal.column(k)[0].as_py() for k in cols}
@@ -187,9 +207,9 @@ class WaymoDataset(LidarDataset):
         labels = instances = None
         seg_path = base / "lidar_segmentation" / f"{segment}.parquet"
         if seg_path.is_file():
-            pq_seg = pq.read_table(
+            pq_seg = _read_parquet(
                 seg_path,
-                columns=[f"{_SEG}.values", f"{_SEG}.shape"],
+                [f"{_SEG}.values", f"{_SEG}.shape"],
                 filters=[(_KEY_TS, "=", ts), (_KEY_LASER, "=", TOP_LASER)],
             )
             if pq_seg.num_rows:
