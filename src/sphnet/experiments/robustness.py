@@ -33,7 +33,9 @@ those 50 % removes). Metrics are pooled over every root given. The tilt sweep ne
 (:func:`sphnet.data.simulate.write_dataset`) the data's sensor (its first shipped profile, else hdl64e)
 at its usual height pitched by each angle (:class:`sphnet.data.sensors.Mount`), ``max_scans`` scans
 (default 4) of the same scenes for every pitch; on simulated data it takes the data's scene kind and
-seed, so its pitch-0 line shows the data's own scenes.
+seed, so its pitch-0 line shows the data's own scenes. Beside data that is not simulated (real scans) the
+tilt sweep cannot show the data's scans at all: named in ``sweeps`` it is refused, and among all sweeps
+(``sweeps=None``) it is skipped, with the reason in the report (``skipped_sweeps``); run it without data.
 
 Output under ``out``: ``robustness.md`` (one table per sweep: point mIoU, accuracy, cell mIoU and the
 labelled points scored, per severity and line), ``<sweep>.png`` (point mIoU against severity, one line
@@ -57,7 +59,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from sphnet._io import atomic_open
+from sphnet._io import atomic_files, atomic_open
 from sphnet._markdown import percent, table
 from sphnet.data import transforms
 from sphnet.data.datasets import LidarDataset, Sample, open_dataset
@@ -288,7 +290,8 @@ class SweepResult:
 
 @dataclass
 class RobustnessReport:
-    """Result of :func:`run_robustness`: one :class:`SweepResult` per sweep and every group's metrics."""
+    """Result of :func:`run_robustness`: one :class:`SweepResult` per sweep and every group's metrics;
+    ``skipped_sweeps``: sweep name -> why it was not run (the tilt sweep beside real data)."""
 
     model: str
     data: list[str]
@@ -299,9 +302,10 @@ class RobustnessReport:
     seconds: float
     sweeps: list[SweepResult]
     metrics: SegmentationMetrics
+    skipped_sweeps: dict[str, str] = field(default_factory=dict)
 
     def to_markdown(self) -> str:
-        """The title, what was scored, then one table per sweep."""
+        """The title, what was scored, the sweeps left out and why, then one table per sweep."""
         head = [
             f"# Robustness of {self.model}",
             "",
@@ -311,6 +315,9 @@ class RobustnessReport:
             "percent.",
             "",
         ]
+        head += [f"Skipped ({name}): {why}" for name, why in self.skipped_sweeps.items()]
+        if self.skipped_sweeps:
+            head.append("")
         return "\n".join([*head, *(s.to_markdown() for s in self.sweeps)])
 
     def to_dict(self) -> dict[str, Any]:
@@ -324,23 +331,34 @@ class RobustnessReport:
             "seed": self.seed,
             "seconds": self.seconds,
             "sweeps": {s.sweep.name: s.to_dict() for s in self.sweeps},
+            "skipped_sweeps": self.skipped_sweeps,
             "report": self.metrics.report(),
         }
 
     def write(self, out: PathLike) -> list[Path]:
-        """Write ``robustness.md``, ``metrics.json`` and ``<sweep>.png`` under ``out``; returns the paths."""
+        """Write ``robustness.md``, ``metrics.json`` and ``<sweep>.png`` under ``out``; returns the paths.
+
+        The files are committed together (:func:`sphnet._io.atomic_files`), and the plot of a sweep of
+        :data:`SWEEPS` that this report does not hold (left there by an earlier run into ``out``) is
+        removed in the same commit: every plot in the folder belongs to its ``metrics.json``.
+        """
         folder = Path(out)
         md, js = folder / "robustness.md", folder / "metrics.json"
-        with atomic_open(md, "w") as fh:
-            fh.write(self.to_markdown())
-        with atomic_open(js, "w") as fh:
-            json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
-            fh.write("\n")
         paths = [md, js]
-        for s in self.sweeps:
-            png = folder / f"{s.sweep.name}.png"
-            s.plot(png, f"{s.sweep.name}: {self.model}")
-            paths.append(png)
+        with atomic_files() as files:
+            with atomic_open(files.temporary(md), "w") as fh:
+                fh.write(self.to_markdown())
+            with atomic_open(files.temporary(js), "w") as fh:
+                json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
+                fh.write("\n")
+            for s in self.sweeps:
+                png = folder / f"{s.sweep.name}.png"
+                s.plot(files.temporary(png), f"{s.sweep.name}: {self.model}")
+                paths.append(png)
+            written = {s.sweep.name for s in self.sweeps}
+            for name in SWEEPS:
+                if name not in written:
+                    files.remove(folder / f"{name}.png")
         return paths
 
 
@@ -395,6 +413,20 @@ def _rows(report: dict[str, Any], sweep: Sweep, line: str) -> list[dict[str, Any
     return rows
 
 
+def _simulated(ds: LidarDataset) -> bool:
+    """Whether the first scan of ``ds`` was written by sphnet's simulator (its ``sensor.yaml`` names the
+    scene and seed, so the tilt sweep can simulate the same scenes); an empty dataset counts as simulated
+    (it raises later, as every root without labelled scans)."""
+    if not len(ds):
+        return True
+    config = ds[0].scan.metadata.get("sensor_config")
+    return (
+        isinstance(config, dict)
+        and isinstance(config.get("seed"), int)
+        and isinstance(config.get("scene"), str)
+    )
+
+
 def _tilt_source(datasets: Sequence[LidarDataset], seed: int) -> tuple[str, str, int]:
     """(sensor, scene, seed) of the tilt simulation: the first root's first shipped sensor (else hdl64e),
     and for simulated data the scene kind and seed of its first scan's sensor.yaml."""
@@ -442,7 +474,8 @@ def run_robustness(
 
     Raises:
         ConfigError: an unknown sweep, a bad ``max_scans`` / ``seed`` / ``threads``, sweeps that need data
-            without data.
+            without data, the tilt sweep named in ``sweeps`` beside data that is not simulated (with
+            ``sweeps=None`` it is skipped there instead, named in ``RobustnessReport.skipped_sweeps``).
         InputFileError: a root that does not exist or holds no labelled scan.
     """
     chosen = list(SWEEPS.values()) if sweeps is None else [s for s in sweeps if isinstance(s, Sweep)]
@@ -473,6 +506,20 @@ def run_robustness(
             raise InputFileError(root, "no such dataset folder")
     taxonomy = getattr(predictor, "taxonomy", None) or SPHNET5  # score in the model's classes
     datasets = [open_dataset(dataset, r, split=split, taxonomy=taxonomy, **dataset_options) for r in roots]
+    skipped: dict[str, str] = {}
+    real = next((root for root, ds in zip(roots, datasets, strict=True) if not _simulated(ds)), None)
+    tilts = [s for s in chosen if s.name == "tilt"]
+    if tilts and real is not None:
+        why = (
+            f"the tilt sweep simulates a pitched sensor and cannot tilt the scans of {real}, which are not "
+            "simulated (its pitch 0 would not score the data's clean scans)"
+        )
+        if sweeps is not None:
+            raise ConfigError(
+                f"sweeps: {why}; run it without DATA (--sweeps tilt), or leave it out of --sweeps"
+            )
+        skipped["tilt"] = f"{why}; run it without DATA (--sweeps tilt)"
+        chosen = [s for s in chosen if s.name != "tilt"]
 
     threads_before = torch.get_num_threads()
     if threads is not None:
@@ -499,6 +546,7 @@ def run_robustness(
         seconds=time.perf_counter() - start,
         sweeps=results,
         metrics=metrics,
+        skipped_sweeps=skipped,
     )
 
 

@@ -282,6 +282,19 @@ def _write_api_config(out_dir: Path, kitti: LabelMap) -> Path:
     return path
 
 
+def _drop_stale_api_config(out_dir: Path, scans: Sequence[tuple[Path, Path]], ids: _LabelIds) -> None:
+    """Delete ``OUT/semantic-kitti-api.yaml`` of an earlier run when this run writes class ids into the
+    api layout: the config maps raw SemanticKITTI ids, and read with it the class ids would be scored as
+    other classes (1 is the api's "outlier", 2..5 are not in its map at all). Done before the first scan
+    is committed, so that an interrupted run leaves no config beside class-id predictions either."""
+    stale = (out_dir / API_CONFIG).is_file()
+    if stale and any(
+        _api_layout(rel) and ids.kind(rel) == "class" for scan, rel in scans if not is_bag(scan)
+    ):
+        with atomic_files() as files:
+            files.remove(out_dir / API_CONFIG)
+
+
 def iter_segment_files(
     segmenter: Segmenter,
     inputs: Sequence[PathLike],
@@ -311,6 +324,7 @@ def iter_segment_files(
     try:
         with folder_lock(out_dir, "sphnet segment") as lock:
             recover_folder(out_dir, recursive=True)
+            _drop_stale_api_config(out_dir, scans, ids)
             kitti_raw = False
             for scan_path, rel in scans:
                 if is_bag(scan_path):  # a scan per message
@@ -356,6 +370,12 @@ def iter_segment_files(
     finally:
         if bar is not None:
             bar.close()
+
+
+def _png_title(scan_path: Path, segmenter: Segmenter) -> str:
+    """The PNG's title: the scan's file name above the model (two lines: on one line they are wider than
+    the picture of a sphere and the figure cuts them off at both sides)."""
+    return f"{_printable(scan_path.name)}\n{segmenter.describe().split(' from ')[0]}"
 
 
 def _segment_one(
@@ -416,7 +436,7 @@ def _segment_one(
                 occupancy=pred.occupancy,
                 cell_range=pred.cell_range,
                 axes=segmenter.projection.axes,
-                title=f"{_printable(scan_path.name)}: {segmenter.describe().split(' from ')[0]}",
+                title=_png_title(scan_path, segmenter),
                 taxonomy=taxonomy,
             )
         else:
