@@ -249,7 +249,13 @@ class ScanStatistics(Dataset):
 
     def __getitem__(self, index: int) -> tuple[float, float, int, torch.Tensor]:
         d, local = self.data.locate(int(self.indices[index]))
-        sample = self.data.datasets[d][local]
+        dataset = self.data.datasets[d]
+        sample = dataset[local]
+        if sample.labels is None:  # found here, before the run writes anything, as TrainingScans would
+            raise InputFileError(
+                sample.scan.metadata.get("path", sample.scan_id),
+                f"{dataset.name}: training scan {sample.scan_id} has no labels",
+            )
         encoded = self.projection.encode(sample.points, sample.labels, intensity=sample.scan.intensity)
         total, total_sq, count = range_moments(encoded)
         targets = [] if encoded.target is None else [encoded.target]

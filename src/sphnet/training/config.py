@@ -285,10 +285,7 @@ class TrainConfig:
             raise ConfigError(
                 f"config key 'loss.lovasz_weight': expected a number >= 0, got {self.loss.lovasz_weight}"
             )
-        if len(self.optimizer.betas) != 2:
-            raise ConfigError(
-                f"config key 'optimizer.betas': expected two numbers, got {self.optimizer.betas}"
-            )
+        self._validate_optimizer()
         if self.skip_nonfinite_steps < 0:
             raise ConfigError(
                 "config key 'skip_nonfinite_steps': expected an integer >= 0, "
@@ -296,6 +293,8 @@ class TrainConfig:
             )
         if self.seed < 0:
             raise ConfigError(f"config key 'seed': expected an integer >= 0, got {self.seed}")
+        if not self.out_dir.strip():  # Path("") is the current folder: a run would land among its files
+            raise ConfigError(f"config key 'out_dir': expected the run folder (a path), got {self.out_dir!r}")
         self.augmentation.validate()
         if not self.data.train:
             raise ConfigError("config key 'data.train': expected at least one dataset (name, root)")
@@ -310,6 +309,26 @@ class TrainConfig:
             for i, ds in enumerate(getattr(self.data, group)):
                 if not ds.root:
                     raise ConfigError(f"config key 'data.{group}.{i}.root': expected the dataset root folder")
+
+    def _validate_optimizer(self) -> None:
+        """The optimiser's ranges (what torch would refuse with a traceback, and a schedule floor above the
+        start); raises ConfigError."""
+        o = self.optimizer
+        if len(o.betas) != 2 or not all(0.0 <= b < 1.0 for b in o.betas):
+            raise ConfigError(f"config key 'optimizer.betas': expected two numbers in [0, 1), got {o.betas}")
+        for key, value in (("weight_decay", o.weight_decay), ("momentum", o.momentum)):
+            if value < 0:
+                raise ConfigError(f"config key 'optimizer.{key}': expected a number >= 0, got {value}")
+        if o.name == "sgd" and o.nesterov and o.momentum == 0:
+            raise ConfigError(
+                "config key 'optimizer.momentum': Nesterov momentum (optimizer.nesterov: true) needs a "
+                "momentum > 0, got 0; set optimizer.nesterov=false for plain SGD"
+            )
+        if not 0 <= o.min_lr <= o.lr:
+            raise ConfigError(
+                f"config key 'optimizer.min_lr': expected a number in [0, optimizer.lr = {o.lr:g}] (the "
+                f"floor of the cosine schedule), got {o.min_lr:g}"
+            )
 
 
 def _check_finite(value: Any, key: str) -> None:
@@ -494,6 +513,15 @@ def config_to_dict(config: Any) -> dict[str, Any]:
     return dataclasses.asdict(config)
 
 
+def _without_none(tp: Any) -> Any:
+    """``X`` of an optional type ``X | None`` (``list[str]`` of ``sequences``); other types as they are."""
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return tp
+
+
 def _set_path(config: Any, path: list[str], raw: str, key: str) -> None:
     """Assign the string ``raw`` at ``path`` inside ``config`` (dataclasses, lists by index, free dicts)."""
     target: Any = config
@@ -518,7 +546,7 @@ def _set_path(config: Any, path: list[str], raw: str, key: str) -> None:
                 tp = inner
             target = child
         elif isinstance(target, list):
-            (item_tp,) = typing.get_args(tp) or (Any,)
+            (item_tp,) = typing.get_args(_without_none(tp)) or (Any,)
             try:
                 index = int(part)
             except ValueError:
@@ -564,6 +592,18 @@ def apply_overrides(config: TrainConfig, overrides: list[str] | tuple[str, ...])
     return config
 
 
+def _yaml_problem(err: yaml.YAMLError) -> str:
+    """What the YAML parser found and where (1-based line and column), on one line."""
+    problem = getattr(err, "problem", None)
+    mark = getattr(err, "problem_mark", None)
+    if problem is None:
+        lines = str(err).strip().splitlines()
+        return lines[0] if lines else type(err).__name__
+    context = getattr(err, "context", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return f"{where}{problem}" + (f" ({context})" if context else "")
+
+
 def load_config(
     path: str | os.PathLike[str] | None, overrides: list[str] | tuple[str, ...] = ()
 ) -> TrainConfig:
@@ -582,7 +622,7 @@ def load_config(
         try:
             loaded = yaml.safe_load(text)
         except yaml.YAMLError as err:
-            raise InputFileError(p, f"not valid YAML ({str(err).splitlines()[0]})") from None
+            raise InputFileError(p, f"not valid YAML ({_yaml_problem(err)})") from None
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):

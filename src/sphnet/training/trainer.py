@@ -57,6 +57,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import yaml
 from torch.utils.data import DataLoader
 
 from sphnet._device import select_device
@@ -80,7 +81,7 @@ from sphnet.errors import (
     TrainingDivergedError,
 )
 from sphnet.evaluation import SegmentationMetrics, score
-from sphnet.evaluation.score import SCAN_ERRORS, ScanFailure
+from sphnet.evaluation.score import SCAN_ERRORS, ScanFailure, ScoreLoop
 from sphnet.projection import Projection, RangeNormalization, projection_from_dict, projection_type
 from sphnet.training._data import (
     EpochSubsetSampler,
@@ -168,6 +169,22 @@ def _open(ds: DatasetConfig, taxonomy: Taxonomy, key: str) -> LidarDataset:
     if len(dataset) == 0:
         raise ConfigError(f"dataset '{dataset_label(ds)}' at {ds.root}: no scans found")
     return dataset
+
+
+def _unlabelled_error(label: str, key: str, root: str, what: str) -> ConfigError:
+    return ConfigError(
+        f"config key '{key}': validation dataset '{label}' at {root}: {what}; validation scores predictions "
+        "against labels: give a labelled dataset, or leave it out of data.val"
+    )
+
+
+def _check_labelled(dataset: LidarDataset, label: str, key: str) -> None:
+    """ConfigError naming ``key`` when the first scan of a validation dataset has no labels (found at the
+    start, not after the first epoch); a dataset read fails as the scan's own error."""
+    sample = dataset[0]
+    if sample.labels is None:
+        where = sample.scan.metadata.get("path", sample.scan_id)
+        raise _unlabelled_error(label, key, str(dataset.root), f"its scan {where} has no labels")
 
 
 def _rng_state() -> dict[str, Any]:
@@ -278,6 +295,8 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
     val_sets = [
         (dataset_label(d), _open(d, taxonomy, f"data.val.{i}")) for i, d in enumerate(config.data.val)
     ]
+    for i, (label, dataset) in enumerate(val_sets):
+        _check_labelled(dataset, label, f"data.val.{i}")
     sensors = tuple(dict.fromkeys(name for dataset in train_sets for name in dataset.sensors()))
 
     model_name, model_kwargs, model, projection = _model_and_projection(config, taxonomy, sensors, checkpoint)
@@ -408,6 +427,57 @@ def _check_resumable(
         )
     if checkpoint.get("training") is None:
         raise CheckpointError(f"{where}: holds no training state (weights only); cannot resume")
+    _check_fixed_on_resume(checkpoint, config)
+
+
+# what a resumed run takes from its checkpoint, not from the config: the projection (and its measured
+# normalisation), the class weights measured at the start, the optimiser's kind and its schedule's kind
+_FIXED_ON_RESUME = {
+    "projection": "projection (the network was trained on its inputs)",
+    "loss.class_weights": "class weights (measured when the run started)",
+    "optimizer.name": "optimiser and its state",
+    "optimizer.schedule": "learning-rate schedule and its state",
+}
+_MISSING = object()
+
+
+def _lookup(values: Any, dotted: str) -> Any:
+    """``values[a][b]`` for ``"a.b"``; ``_MISSING`` where a part is absent."""
+    for part in dotted.split("."):
+        if not isinstance(values, dict) or part not in values:
+            return _MISSING
+        values = values[part]
+    return values
+
+
+def _yaml_value(value: Any) -> str:
+    """``value`` as it would be written in a config (``null``, ``adamw``, ``[0.9, 0.999]``)."""
+    text = yaml.safe_dump(value, default_flow_style=True).strip()
+    return text.removesuffix("...").strip()
+
+
+def _check_fixed_on_resume(checkpoint: dict[str, Any], config: TrainConfig) -> None:
+    """ConfigError naming the first key of :data:`_FIXED_ON_RESUME` that the config sets otherwise than the
+    run in the checkpoint did: a resumed run would silently keep the checkpoint's value."""
+    stored = checkpoint.get("config")
+    if not isinstance(stored, dict):
+        return  # a checkpoint without its config (not written by the trainer): nothing to compare
+    new = config_to_dict(config)
+    for prefix, what in _FIXED_ON_RESUME.items():
+        before, now = _lookup(stored, prefix), _lookup(new, prefix)
+        pairs = (
+            [(f"{prefix}.{k}", before.get(k, _MISSING), v) for k, v in now.items()]
+            if isinstance(now, dict) and isinstance(before, dict)
+            else [(prefix, before, now)]
+        )
+        for key, old, value in pairs:
+            if old is not _MISSING and old != value:
+                was, given = (_yaml_value(v) for v in (old, value))
+                raise ConfigError(
+                    f"config key '{key}': the run in {config.out_dir} was trained with {was}, the config "
+                    f"gives {given}; a resumed run keeps its {what}: set it back to {was}, or start a new "
+                    "run (another out_dir / --out)"
+                )
 
 
 def _statistics(
@@ -474,11 +544,14 @@ def _scheduler(config: TrainConfig, optimizer: torch.optim.Optimizer) -> torch.o
     return torch.optim.lr_scheduler.ConstantLR(optimizer, factor=1.0, total_iters=0)
 
 
-def _relay_cosine(scheduler: torch.optim.lr_scheduler.LRScheduler, epochs: int) -> None:
+def _relay_cosine(scheduler: torch.optim.lr_scheduler.LRScheduler, epochs: int, force: bool = False) -> None:
     """A cosine schedule restored from a run of another length follows the new one from the epoch reached
     (lr_e = min_lr + (lr - min_lr)(1 + cos(pi e / E)) / 2 with the new E), instead of the old E: it would
-    end at min_lr before the new last epoch and then rise again. A run of the same length is untouched."""
-    if not isinstance(scheduler, torch.optim.lr_scheduler.CosineAnnealingLR) or scheduler.T_max == epochs:
+    end at min_lr before the new last epoch and then rise again. A run of the same length is untouched,
+    unless ``force`` (its lr or min_lr changed)."""
+    if not isinstance(scheduler, torch.optim.lr_scheduler.CosineAnnealingLR):
+        return
+    if scheduler.T_max == epochs and not force:
         return
     scheduler.T_max = epochs
     e, low = scheduler.last_epoch, scheduler.eta_min
@@ -486,15 +559,60 @@ def _relay_cosine(scheduler: torch.optim.lr_scheduler.LRScheduler, epochs: int) 
         group["lr"] = low + (base - low) * (1 + math.cos(math.pi * e / epochs)) / 2
 
 
+def optimizer_changes(config: TrainConfig, checkpoint: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+    """``key -> (stored, new)`` of the optimiser hyper-parameters (``optimizer.lr``, ``min_lr``,
+    ``weight_decay``, ``momentum``, ``nesterov``, ``betas``; those the configured optimiser and schedule
+    use) that ``config`` sets otherwise than the run saved in ``checkpoint``."""
+    stored = _lookup(checkpoint.get("config"), "optimizer")
+    if not isinstance(stored, dict):
+        return {}
+    o = config.optimizer
+    names = ["lr", "weight_decay", *(["momentum", "nesterov"] if o.name == "sgd" else ["betas"])]
+    if o.schedule == "cosine":
+        names.append("min_lr")
+    return {
+        f"optimizer.{n}": (stored[n], getattr(o, n))
+        for n in names
+        if n in stored and stored[n] != getattr(o, n)
+    }
+
+
+def _apply_optimizer_config(run: Run, changes: dict[str, tuple[Any, Any]]) -> None:
+    """Put the config's optimiser hyper-parameters into a restored optimiser and schedule (its moments and
+    momentum buffers stay): a resumed run follows ``optimizer.lr`` etc. of its config from the epoch reached,
+    with the schedule re-laid as if the run had had them from the start. Nothing is touched without
+    ``changes``, so that a resumed run with the same config continues bit-identically."""
+    if not changes:
+        return
+    o = run.config.optimizer
+    for group in run.optimizer.param_groups:
+        group["initial_lr"] = o.lr
+        group["weight_decay"] = o.weight_decay
+        if o.name == "sgd":
+            group["momentum"], group["nesterov"] = o.momentum, o.nesterov
+        else:
+            group["betas"] = (o.betas[0], o.betas[1])
+    scheduler = run.scheduler
+    scheduler.base_lrs = [o.lr for _ in run.optimizer.param_groups]
+    if isinstance(scheduler, torch.optim.lr_scheduler.CosineAnnealingLR):
+        scheduler.eta_min = o.min_lr
+        _relay_cosine(scheduler, run.config.epochs, force=True)
+    else:
+        for group in run.optimizer.param_groups:
+            group["lr"] = o.lr
+
+
 def restore(run: Run, checkpoint: dict[str, Any]) -> RunState:
     """Put a checkpoint's weights, optimiser, scheduler, scaler and RNG states into ``run``; its progress.
 
-    A cosine schedule is re-laid over ``run.config.epochs`` when the run is resumed with another length.
+    A cosine schedule is re-laid over ``run.config.epochs`` when the run is resumed with another length,
+    and optimiser hyper-parameters the config changes (:func:`optimizer_changes`) take effect.
     """
     training = checkpoint["training"]
     load_weights(run.model, checkpoint["state_dict"], where=str(checkpoint.get("path", "checkpoint")))
     run.optimizer.load_state_dict(training["optimizer"])
     run.scheduler.load_state_dict(training["scheduler"])
+    _apply_optimizer_config(run, optimizer_changes(run.config, checkpoint))
     _relay_cosine(run.scheduler, run.config.epochs)
     if training.get("scaler"):
         run.scaler.load_state_dict(training["scaler"])
@@ -508,20 +626,28 @@ def restore(run: Run, checkpoint: dict[str, Any]) -> RunState:
     )
 
 
+def _started_here(out_dir: Path) -> bool:
+    """``out_dir`` holds the start of a training run (its config.yaml and log.csv) but no checkpoint."""
+    return all((out_dir / name).is_file() for name in ("config.yaml", "log.csv"))
+
+
 class _CsvLog:
-    """Append-only CSV with a fixed header; on resume rows of epochs not yet checkpointed are dropped."""
+    """Append-only CSV with a fixed header; on resume rows of epochs not yet checkpointed are dropped, and
+    the columns of the earlier log that this run does not fill (validation sets no longer configured) stay,
+    with their values."""
 
     def __init__(self, path: Path, columns: list[str], keep_before_epoch: int | None) -> None:
         self.path = path
-        self.columns = columns
         rows: list[dict[str, str]] = []
         if keep_before_epoch is not None and path.is_file():
             with path.open(newline="") as fh:
+                reader = csv.DictReader(fh)
                 rows = [
-                    r
-                    for r in csv.DictReader(fh)
-                    if r.get("epoch", "").isdigit() and int(r["epoch"]) < keep_before_epoch
+                    r for r in reader if r.get("epoch", "").isdigit() and int(r["epoch"]) < keep_before_epoch
                 ]
+                if rows:
+                    columns = [*columns, *(c for c in reader.fieldnames or () if c not in columns)]
+        self.columns = columns
         text = io.StringIO()
         writer = csv.DictWriter(text, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
@@ -576,10 +702,20 @@ class Trainer:
             recover_folder(self.out_dir)  # finish a half-committed epoch end, delete dead temporaries
         last = self.out_dir / "last.pt"
         checkpoint = None
-        if resume:
+        self._notes: list[str] = []  # what a resume changes, shown at start-up
+        if resume and not last.is_file() and _started_here(self.out_dir):
+            # stopped in its first epoch, before any checkpoint: resuming is starting again
+            self._notes.append("no checkpoint yet (the run stopped in its first epoch): starting at epoch 0")
+        elif resume:
             if not last.is_file():
                 raise CheckpointError(f"{last}: nothing to resume (no last.pt in the run folder)")
             checkpoint = load_checkpoint(last)
+            self._notes += [
+                f"{key} {old!r} -> {new!r} from epoch {int(checkpoint['training']['epoch']) + 1}"
+                if isinstance(checkpoint.get("training"), dict)
+                else f"{key} {old!r} -> {new!r}"
+                for key, (old, new) in optimizer_changes(config, checkpoint).items()
+            ]
         elif last.exists():
             raise ConfigError(
                 f"run folder {self.out_dir} holds a checkpoint already (last.pt); pass --resume to "
@@ -643,6 +779,8 @@ class Trainer:
             if self.resume
             else f"sphnet train: {self.out_dir}"
         )
+        for note in self._notes:
+            self.print(f"  resume: {note}")
         self.print(
             f"  device {run.device}, processes {run.dist.world_size}, "
             f"AMP {'on' if run.amp else 'off'}{run.amp_note}, "
@@ -874,10 +1012,22 @@ class Trainer:
                 collate_fn=_as_is,
             )
             progress = f"val {label}" if cfg.progress else None
+            loop = ScoreLoop()
             for _ in score(
-                segmenter, samples, metrics, lambda _s, label=label: label, progress=progress, total=count
+                segmenter,
+                samples,
+                metrics,
+                lambda _s, label=label: label,
+                loop=loop,
+                progress=progress,
+                total=count,
             ):
                 pass
+            if loop.scans == 0:
+                key = f"data.val.{[name for name, _ in run.val_sets].index(label)}"
+                raise _unlabelled_error(
+                    label, key, str(dataset.root), f"none of its {count} scans has labels"
+                )
         run.model.train(was_training)
         return metrics.report()
 
