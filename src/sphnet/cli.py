@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 from sphnet.errors import SphnetError
 
 if TYPE_CHECKING:
+    from sphnet.data.simulate.randomize import MountRanges, SensorRanges
     from sphnet.evaluation import ScanFailure
 
 
@@ -480,29 +481,78 @@ def _add_reproduce(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_reproduce)
 
 
+#: ``sphnet simulate`` options of the random sensors' ranges (:class:`SensorRanges` fields), of the drawn
+#: mounts' ranges (:class:`MountRanges` fields), and the mount height range both use.
+_SENSOR_RANGE_OPTIONS = {
+    "beams": "beams",
+    "vfov_deg": "vertical_fov_deg",
+    "vfov_centre_deg": "centre_deg",
+    "spacing": "spacings",
+    "jitter_deg": "jitter_deg",
+    "columns": "columns",
+}
+_MOUNT_RANGE_OPTIONS = {
+    "max_roll_deg": "max_roll_deg",
+    "max_pitch_deg": "max_pitch_deg",
+    "yaw_range_deg": "yaw_deg",
+    "mount_xy_m": "max_xy_m",
+}
+
+
+def _simulate_ranges(args: argparse.Namespace) -> tuple[SensorRanges, MountRanges]:
+    """The draws' ranges of ``sphnet simulate``: the given range options over the defaults.
+
+    Raises:
+        ConfigError: a range option that no draw of the run would use (sensor ranges without a random
+            sensor, mount ranges without ``--randomize mount``), instead of ignoring it.
+    """
+    from sphnet.data.simulate.randomize import RANDOM_SENSOR, MountRanges, SensorRanges
+    from sphnet.errors import ConfigError
+
+    def words(values: Sequence[str]) -> set[str]:
+        return {w.strip() for v in values for w in str(v).split(",") if w.strip()}
+
+    what = words([args.randomize] if args.randomize else [])
+    random_sensor = "sensor" in what or RANDOM_SENSOR in words(args.sensor or [])
+    drawn_mount = "mount" in what
+
+    def given(options: dict[str, str], used: bool, why: str) -> dict[str, object]:
+        values = {f: getattr(args, o) for o, f in options.items()}
+        chosen = {f: tuple(v) if isinstance(v, list) else v for f, v in values.items() if v is not None}
+        if chosen and not used and what <= {"sensor", "mount"}:  # else simulate_dataset names the typo
+            names = ", ".join("--" + o.replace("_", "-") for o, f in options.items() if f in chosen)
+            raise ConfigError(f"{names}: {why}; drop the option or draw what it ranges over")
+        return chosen
+
+    sensor = given(
+        _SENSOR_RANGE_OPTIONS,
+        random_sensor,
+        f"ranges of random sensors, and none is drawn (give --sensor {RANDOM_SENSOR} or --randomize sensor)",
+    )
+    mount = given(
+        _MOUNT_RANGE_OPTIONS,
+        drawn_mount,
+        "ranges of drawn mounts, and no mount is drawn (give --randomize mount)",
+    )
+    if args.height_range_m is not None:
+        given(
+            {"height_range_m": "mount_height_m"},
+            random_sensor or drawn_mount,
+            "the height range of random sensors and drawn mounts, and neither is drawn "
+            f"(give --sensor {RANDOM_SENSOR} or --randomize sensor or mount)",
+        )
+        sensor["mount_height_m"] = mount["height_m"] = tuple(args.height_range_m)
+    if "spacings" in sensor:
+        sensor["spacings"] = tuple(x.strip() for x in str(sensor["spacings"]).split(",") if x.strip())
+    return SensorRanges(**sensor), MountRanges(**mount)  # type: ignore[arg-type]
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from sphnet._io import check_output_folder
-    from sphnet.data.simulate.randomize import MountRanges, SensorRanges
     from sphnet.data.simulate.writer import simulate_dataset
 
     check_output_folder(args.out)
-
-    sensor_ranges = SensorRanges(
-        beams=tuple(args.beams),
-        vertical_fov_deg=tuple(args.vfov_deg),
-        centre_deg=None if args.vfov_centre_deg is None else tuple(args.vfov_centre_deg),
-        spacings=tuple(s.strip() for s in args.spacing.split(",") if s.strip()),
-        jitter_deg=args.jitter_deg,
-        columns=tuple(args.columns),
-        mount_height_m=tuple(args.height_range_m),
-    )
-    mount_ranges = MountRanges(
-        max_roll_deg=args.max_roll_deg,
-        max_pitch_deg=args.max_pitch_deg,
-        yaw_deg=tuple(args.yaw_range_deg),
-        height_m=tuple(args.height_range_m),
-        max_xy_m=args.mount_xy_m,
-    )
+    sensor_ranges, mount_ranges = _simulate_ranges(args)
     seqs = simulate_dataset(
         args.out,
         args.sensor or [],
@@ -569,10 +619,8 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="all sensors form one rig: one sequence, their points merged in the vehicle frame",
     )
-    g.add_argument("--beams", type=int, nargs=2, default=(16, 128), metavar=("MIN", "MAX"), help="(16 128)")
-    g.add_argument(
-        "--vfov-deg", type=float, nargs=2, default=(20.0, 90.0), metavar=("MIN", "MAX"), help="(20 90)"
-    )
+    g.add_argument("--beams", type=int, nargs=2, default=None, metavar=("MIN", "MAX"), help="(16 128)")
+    g.add_argument("--vfov-deg", type=float, nargs=2, default=None, metavar=("MIN", "MAX"), help="(20 90)")
     g.add_argument(
         "--vfov-centre-deg",
         type=float,
@@ -583,22 +631,20 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     )
     g.add_argument(
         "--spacing",
-        default="uniform,two-block,irregular",
+        default=None,
         help="elevation patterns to draw from (default: uniform,two-block,irregular)",
     )
     g.add_argument(
-        "--jitter-deg", type=float, default=0.1, help="largest per-laser elevation jitter std (0.1)"
+        "--jitter-deg", type=float, default=None, help="largest per-laser elevation jitter std (0.1)"
     )
-    g.add_argument(
-        "--columns", type=int, nargs=2, default=(512, 4096), metavar=("MIN", "MAX"), help="(512 4096)"
-    )
-    g.add_argument("--max-roll-deg", type=float, default=30.0, help="roll within +-this (30)")
-    g.add_argument("--max-pitch-deg", type=float, default=30.0, help="pitch within +-this (30)")
+    g.add_argument("--columns", type=int, nargs=2, default=None, metavar=("MIN", "MAX"), help="(512 4096)")
+    g.add_argument("--max-roll-deg", type=float, default=None, help="roll within +-this (30)")
+    g.add_argument("--max-pitch-deg", type=float, default=None, help="pitch within +-this (30)")
     g.add_argument(
         "--yaw-range-deg",
         type=float,
         nargs=2,
-        default=(-180.0, 180.0),
+        default=None,
         metavar=("MIN", "MAX"),
         help="(-180 180)",
     )
@@ -606,11 +652,11 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         "--height-range-m",
         type=float,
         nargs=2,
-        default=(0.3, 3.0),
+        default=None,
         metavar=("MIN", "MAX"),
         help="mount height (0.3 3)",
     )
-    g.add_argument("--mount-xy-m", type=float, default=0.0, help="horizontal offset within this radius (0)")
+    g.add_argument("--mount-xy-m", type=float, default=None, help="horizontal offset within this radius (0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 

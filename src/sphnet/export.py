@@ -62,7 +62,7 @@ from torch import nn
 
 from sphnet._io import atomic_open, check_output_file
 from sphnet.checkpoint import export_weights, load_checkpoint, model_from_checkpoint, taxonomy_from_checkpoint
-from sphnet.errors import ConfigError, OptionalDependencyError
+from sphnet.errors import ConfigError, OptionalDependencyError, OutputError
 from sphnet.nn import PointQueries, real_arithmetic
 from sphnet.projection import Projection
 
@@ -237,11 +237,29 @@ def _torchscript_bytes(wrapper: nn.Module, args: tuple[torch.Tensor, ...]) -> by
     return buffer.getvalue()
 
 
+@contextlib.contextmanager
+def _frozen(module: nn.Module) -> Iterator[None]:
+    """``module``'s parameters without ``requires_grad`` while the block runs (restored after it)."""
+    trainable = [p for p in module.parameters() if p.requires_grad]
+    try:
+        for p in trainable:
+            p.requires_grad_(False)
+        yield
+    finally:
+        for p in trainable:
+            p.requires_grad_(True)
+
+
 def _pt2_bytes(wrapper: nn.Module, args: tuple[torch.Tensor, ...], point_head: bool) -> bytes:
+    """The saved ``torch.export`` program of ``wrapper``, an inference program: its parameters do not require
+    grad. (The transforms write into preallocated buffers, ``bmm(..., out=)``, which autograd refuses once a
+    parameter requires grad: a program exported from trainable parameters fails when called, as
+    ``torch.export.load(OUT).module()(...)`` is, outside ``torch.no_grad()``.)"""
     wrapper(*args)
-    program = torch.export.export(wrapper, args, dynamic_shapes=_dynamic_points(point_head))
     buffer = io.BytesIO()
-    torch.export.save(program, buffer)
+    with _frozen(wrapper):  # the program holds the wrapper's own parameters: save it before they thaw
+        program = torch.export.export(wrapper, args, dynamic_shapes=_dynamic_points(point_head))
+        torch.export.save(program, buffer)
     return buffer.getvalue()
 
 
@@ -320,6 +338,7 @@ def export_network(
         probe = _example_inputs(projection, point_head, 3000)
         expected = wrapper(*probe)
         expected = expected if isinstance(expected, tuple) else (expected,)
+    with _quiet_exporters():  # the export runs as a user runs it: grad mode on
         ran = _run_export(data, format, probe)
     if ran is None:
         return data, None
@@ -356,6 +375,12 @@ def _resolve(checkpoint: str | os.PathLike[str]) -> str | os.PathLike[str]:
     return checkpoint
 
 
+def _refuse_the_source(source: str | os.PathLike[str], path: Path | None) -> None:
+    """Refuse to write ``path`` when it is the checkpoint file being exported (it would be overwritten)."""
+    if path is not None and path.exists() and os.path.exists(source) and os.path.samefile(source, path):
+        raise OutputError(path, "is the checkpoint being exported; choose another output file")
+
+
 def export_model(
     checkpoint: str | os.PathLike[str],
     out: str | os.PathLike[str],
@@ -374,18 +399,21 @@ def export_model(
 
     Raises:
         ConfigError: an unknown format. CheckpointError: not a checkpoint, or one whose model cannot be
-        rebuilt. OutputError: ``out`` cannot be written. OptionalDependencyError: ONNX without the extra.
+        rebuilt (in every format). OutputError: ``out`` cannot be written, or it (or ``out.json``) is the
+        checkpoint file itself. OptionalDependencyError: ONNX without the extra.
     """
     if format not in EXPORT_FORMATS:
         raise ConfigError(f"export format: expected one of {', '.join(EXPORT_FORMATS)}, got {format!r}")
     target = check_output_file(out)
     source = _resolve(checkpoint)
-    if format == "checkpoint":
+    meta_path = None if format == "checkpoint" else check_output_file(metadata_path(target))
+    for path in (target, meta_path):
+        _refuse_the_source(source, path)
+    ckpt = load_checkpoint(source, map_location="cpu")
+    model, projection = model_from_checkpoint(ckpt)  # every format: a model that cannot be rebuilt is refused
+    if meta_path is None:
         export_weights(source, target)
         return ExportResult(target, format, None, (), (), None)
-    meta_path = check_output_file(metadata_path(target))
-    ckpt = load_checkpoint(source, map_location="cpu")
-    model, projection = model_from_checkpoint(ckpt)
     data, result = export_network(model, projection, format, check=check, what=str(checkpoint))
     point_head = bool(model.input_spec.point_head)
     inputs = _POINT_INPUTS if point_head else _CELL_INPUTS
