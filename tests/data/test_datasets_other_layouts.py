@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dataset_layouts import write_waymo
 
 from sphnet.data import formats as F
 from sphnet.data.datasets import A2D2Dataset, NuScenesDataset, PcUrbanDataset, open_dataset
@@ -256,72 +257,8 @@ def test_pc_urban_label_count_mismatch_raises(tmp_path: Path) -> None:
 # ---- Waymo v2
 
 
-def _waymo(root: Path) -> dict[str, np.ndarray]:
-    pa = pytest.importorskip("pyarrow")
-    pq = pytest.importorskip("pyarrow.parquet")
-    rng = np.random.default_rng(0)
-    h, w = 4, 8
-    base = root / "training"
-    seg = "segment-123_with_camera_labels"
-    lidar_rows, seg_rows = [], []
-    ranges = {}
-    for ts in (1000, 2000):
-        for laser in (1, 2):
-            ri = np.zeros((h, w, 4), dtype=np.float32)
-            ri[..., 0] = rng.uniform(2, 50, (h, w))
-            ri[0, 0, 0] = -1.0  # no return
-            ri[..., 1] = rng.random((h, w))
-            if laser == 1:
-                ranges[ts] = ri
-            lidar_rows.append(
-                {
-                    "key.segment_context_name": seg,
-                    "key.frame_timestamp_micros": ts,
-                    "key.laser_name": laser,
-                    "[LiDARComponent].range_image_return1.values": ri.ravel().tolist(),
-                    "[LiDARComponent].range_image_return1.shape": [h, w, 4],
-                }
-            )
-    lab = np.zeros((h, w, 2), dtype=np.int32)
-    lab[..., 1] = np.arange(h * w).reshape(h, w) % 23
-    lab[..., 0] = 5
-    seg_rows.append(
-        {
-            "key.segment_context_name": seg,
-            "key.frame_timestamp_micros": 1000,
-            "key.laser_name": 1,
-            "[LiDARSegmentationLabelComponent].range_image_return1.values": lab.ravel().tolist(),
-            "[LiDARSegmentationLabelComponent].range_image_return1.shape": [h, w, 2],
-        }
-    )
-    yaw = 0.3
-    ext = np.eye(4)
-    ext[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
-    ext[:3, 3] = [1.4, 0.0, 2.1]
-    incl = np.deg2rad([-17.6, -10.0, -2.0, 2.4])
-    cal_rows = [
-        {
-            "key.segment_context_name": seg,
-            "key.laser_name": laser,
-            "[LiDARCalibrationComponent].extrinsic.transform": ext.ravel().tolist(),
-            "[LiDARCalibrationComponent].beam_inclination.values": incl.tolist() if laser == 1 else None,
-            "[LiDARCalibrationComponent].beam_inclination.min": float(incl[0]),
-            "[LiDARCalibrationComponent].beam_inclination.max": float(incl[-1]),
-        }
-        for laser in (1, 2)
-    ]
-    for folder, rows in (
-        ("lidar", lidar_rows),
-        ("lidar_segmentation", seg_rows),
-        ("lidar_calibration", cal_rows),
-    ):
-        (base / folder).mkdir(parents=True)
-        pq.write_table(pa.Table.from_pylist(rows), base / folder / f"{seg}.parquet")
-    return {"range": ranges[1000], "labels": lab, "extrinsic": ext, "incl": incl}
-
-
 def test_waymo_decodes_top_lidar_range_image_and_labels(tmp_path: Path) -> None:
-    ref = _waymo(tmp_path)
+    ref = write_waymo(tmp_path)
     ds = open_dataset("waymo", tmp_path, split="train")
     assert len(ds) == 1 and ds[0].scan_id.endswith("/1000")
     s = ds[0]
@@ -338,7 +275,7 @@ def test_waymo_decodes_top_lidar_range_image_and_labels(tmp_path: Path) -> None:
 
 
 def test_waymo_middle_column_faces_forward_in_the_vehicle_frame(tmp_path: Path) -> None:
-    ref = _waymo(tmp_path)
+    ref = write_waymo(tmp_path)
     sensor = open_dataset("waymo", tmp_path)[0]
     vehicle = open_dataset("waymo", tmp_path, frame="vehicle")[0]
     e = ref["extrinsic"]
@@ -352,7 +289,7 @@ def test_waymo_middle_column_faces_forward_in_the_vehicle_frame(tmp_path: Path) 
 
 
 def test_waymo_unlabelled_frames_and_bad_split(tmp_path: Path) -> None:
-    _waymo(tmp_path)
+    write_waymo(tmp_path)
     every = open_dataset("waymo", tmp_path, labelled_only=False)
     assert len(every) == 2 and every[1].labels is None
     with pytest.raises(ConfigError, match="unknown split"):

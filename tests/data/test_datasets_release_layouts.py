@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dataset_layouts import WAYMO_SEGMENT, write_waymo
 
 from sphnet.data import formats as F
 from sphnet.data.datasets import (
@@ -190,63 +191,9 @@ def test_nuscenes_record_with_a_missing_or_mistyped_field_is_named_in_an_input_f
 # ---- Waymo v2
 
 
-def _waymo_segment(root: Path) -> tuple[Path, str]:
-    """One segment of ``training/`` with two TOP-lidar frames, the first labelled."""
-    pa = pytest.importorskip("pyarrow")
-    pq = pytest.importorskip("pyarrow.parquet")
-    rng = np.random.default_rng(7)
-    h, w = 4, 8
-    base = root / "training"
-    seg = "10017090168044687777_6380_000_6400_000"
-    ri_col, seg_col, cal = (
-        "[LiDARComponent].range_image_return1",
-        "[LiDARSegmentationLabelComponent].range_image_return1",
-        "[LiDARCalibrationComponent]",
-    )
-    keys = {"key.segment_context_name": seg, "key.laser_name": 1}
-    lidar = []
-    for ts in (1000, 2000):
-        ri = np.zeros((h, w, 4), dtype=np.float32)
-        ri[..., 0] = rng.uniform(2, 50, (h, w))
-        ri[..., 3] = -1
-        lidar.append(
-            {
-                **keys,
-                "key.frame_timestamp_micros": ts,
-                f"{ri_col}.values": ri.ravel().tolist(),
-                f"{ri_col}.shape": [h, w, 4],
-            }
-        )
-    lab = np.stack([np.zeros((h, w)), np.arange(h * w).reshape(h, w) % 23], axis=-1).astype(np.int32)
-    labels = [
-        {
-            **keys,
-            "key.frame_timestamp_micros": 1000,
-            f"{seg_col}.values": lab.ravel().tolist(),
-            f"{seg_col}.shape": [h, w, 2],
-        }
-    ]
-    calibration = [
-        {
-            **keys,
-            f"{cal}.extrinsic.transform": np.eye(4).ravel().tolist(),
-            f"{cal}.beam_inclination.values": np.deg2rad([-17.6, -10.0, -2.0, 2.4]).tolist(),
-            f"{cal}.beam_inclination.min": -0.3,
-            f"{cal}.beam_inclination.max": 0.04,
-        }
-    ]
-    for folder, rows in (
-        ("lidar", lidar),
-        ("lidar_segmentation", labels),
-        ("lidar_calibration", calibration),
-    ):
-        (base / folder).mkdir(parents=True)
-        pq.write_table(pa.Table.from_pylist(rows), base / folder / f"{seg}.parquet")
-    return base, seg
-
-
 def test_waymo_appledouble_parquet_files_are_not_listed(tmp_path: Path) -> None:
-    base, seg = _waymo_segment(tmp_path)
+    write_waymo(tmp_path)
+    base, seg = tmp_path / "training", WAYMO_SEGMENT
     _appledouble_beside(
         [base / f / f"{seg}.parquet" for f in ("lidar", "lidar_segmentation", "lidar_calibration")]
     )
@@ -255,7 +202,8 @@ def test_waymo_appledouble_parquet_files_are_not_listed(tmp_path: Path) -> None:
 
 
 def test_waymo_unreadable_segmentation_parquet_is_an_input_file_error_naming_it(tmp_path: Path) -> None:
-    base, seg = _waymo_segment(tmp_path)
+    write_waymo(tmp_path)
+    base, seg = tmp_path / "training", WAYMO_SEGMENT
     path = base / "lidar_segmentation" / f"{seg}.parquet"
     path.write_bytes(path.read_bytes()[:200])  # a truncated download
     with pytest.raises(InputFileError, match="waymo parquet cannot be read") as err:
@@ -264,7 +212,8 @@ def test_waymo_unreadable_segmentation_parquet_is_an_input_file_error_naming_it(
 
 
 def test_waymo_missing_calibration_file_is_named_with_the_reason(tmp_path: Path) -> None:
-    base, seg = _waymo_segment(tmp_path)
+    write_waymo(tmp_path)
+    base, seg = tmp_path / "training", WAYMO_SEGMENT
     ds = open_dataset("waymo", tmp_path)
     (base / "lidar_calibration" / f"{seg}.parquet").unlink()
     with pytest.raises(InputFileError, match=r"lidar_calibration/.*\.parquet: waymo: no such parquet file"):
@@ -273,7 +222,8 @@ def test_waymo_missing_calibration_file_is_named_with_the_reason(tmp_path: Path)
 
 def test_waymo_file_without_a_range_image_column_names_the_column(tmp_path: Path) -> None:
     pq = pytest.importorskip("pyarrow.parquet")
-    base, seg = _waymo_segment(tmp_path)
+    write_waymo(tmp_path)
+    base, seg = tmp_path / "training", WAYMO_SEGMENT
     path = base / "lidar" / f"{seg}.parquet"
     pq.write_table(pq.read_table(path).drop(["[LiDARComponent].range_image_return1.shape"]), path)
     with pytest.raises(
