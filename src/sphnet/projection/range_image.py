@@ -33,6 +33,12 @@ row ``floor(3 / 28 * 64) = 6`` and column ``1024``.
 Everything is computed with torch, angles in float64, so CPU and CUDA give the same pixels except for a
 point within float64 rounding (~1e-16 relative) of a pixel edge; the winner per pixel is a deterministic
 scatter-min. Numpy arrays are accepted; results are torch tensors on the device of ``points``.
+
+:meth:`RangeProjection.encode` (the projection contract) rounds coordinates to float32 first, as the file
+readers and the sphere do, so one cloud gives the same :class:`~sphnet.projection.base.Encoded` whether it
+arrives as float64 or float32 (the pure functions :func:`project_points` and :func:`pixel_coordinates`
+keep the input's precision). It refuses points at the origin (range 0), as the sphere does: a range of 0
+is the empty-cell sentinel of ``Encoded`` and no measurement.
 """
 
 from __future__ import annotations
@@ -161,6 +167,17 @@ def _check_points(points: ArrayLike) -> torch.Tensor:
             "drop non-finite rows before projecting"
         )
     return pts
+
+
+def _as_float32(points: ArrayLike) -> ArrayLike:
+    """Floating-point ``points`` of more than float32 precision rounded to float32 (numpy stays numpy,
+    torch keeps its device); anything else unchanged, for :func:`_check_points` to judge."""
+    if isinstance(points, np.ndarray) and points.dtype.kind == "f" and points.dtype.itemsize > 4:
+        with np.errstate(over="ignore"):  # beyond float32's range: inf, refused as not finite
+            return points.astype(np.float32)
+    if isinstance(points, torch.Tensor) and points.dtype == torch.float64:
+        return points.to(torch.float32)
+    return points
 
 
 def _pixel_positions(
@@ -462,13 +479,16 @@ class RangeProjection(SharedDecode):
     def encode(
         self, points: ArrayLike, labels: ArrayLike | None = None, *, intensity: ArrayLike | None = None
     ) -> Encoded:
-        """Points `[N, 3]` -> :class:`Encoded` (``intensity`` `[N]` feeds a ``intensity`` channel)."""
+        """Points `[N, 3]` -> :class:`Encoded` (``intensity`` `[N]` feeds a ``intensity`` channel).
+
+        float64 coordinates are rounded to float32 first (module docstring); InputArrayError for an empty
+        cloud or points at the origin."""
         if isinstance(points, np.ndarray | torch.Tensor) and len(points) == 0:
             raise InputArrayError("points: the cloud is empty (shape [0, 3]); at least one point is needed")
         if "intensity" not in self.channels:
             intensity = None
         image = project_points(
-            points,
+            _as_float32(points),
             height=self.height,
             width=self.width,
             fov_up_deg=self.fov_up_deg,
@@ -481,6 +501,12 @@ class RangeProjection(SharedDecode):
             max_range=self.max_range,
         )
         n = image.rows.numel()
+        at_origin = ~(image.point_range > 0)
+        if bool(at_origin.any()):
+            raise InputArrayError(
+                f"points: {int(at_origin.sum())} of {n} points are at the origin (range 0); drop them before "
+                "projecting (the file readers do so and count them in the metadata)"
+            )
         point_cell = image.rows * self.width + image.cols
         won = image.point_index.reshape(-1)[point_cell] == torch.arange(n, device=point_cell.device)
         return Encoded(

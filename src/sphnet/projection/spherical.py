@@ -328,10 +328,12 @@ def _grid_coordinates(
     rows x, y, z `[N]` and rho = sqrt(x^2 + y^2).
 
     row = beta 2b / pi - 1/2 in [-1/2, 2b - 1/2], column = (alpha mod 2 pi) 2b / (2 pi) in [0, 2b): the
-    cell centres (beta_j, alpha_k) sit at integer coordinates (j, k).
+    cell centres (beta_j, alpha_k) sit at integer coordinates (j, k). On the z axis (rho = 0 in float32)
+    alpha = 0, as in the binning: atan2(+-0, -0) = +-pi would put the column of a pole point with x = -0.0
+    (or with x, y so small that x^2 + y^2 underflows) half a turn away from its cell's column 0.
     """
     beta = torch.atan2(rho, z)
-    alpha = torch.atan2(y, x).remainder(2 * math.pi)
+    alpha = torch.where(rho > 0, torch.atan2(y, x).remainder(2 * math.pi), 0.0)
     return torch.stack([beta * (2 * b / math.pi) - 0.5, alpha * (b / math.pi)], dim=1)
 
 
