@@ -14,11 +14,23 @@ import torch
 from sphnet.errors import ConfigError, InputArrayError
 
 __all__ = [
+    "as_int",
     "as_tensor",
     "check_ints_at_least",
     "check_positive_ints",
     "check_probability",
 ]
+
+
+def as_int(value: object) -> int | None:
+    """``value`` as a Python int when it is an integer: an int, a numpy integer or a one-element integer
+    tensor (a size under ``torch.jit.trace``); never a bool. None for anything else."""
+    if isinstance(value, torch.Tensor):
+        whole = value.numel() == 1 and not (value.is_floating_point() or value.is_complex())
+        return int(value) if whole and value.dtype != torch.bool else None
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        return None
+    return int(value)
 
 
 def check_ints_at_least(owner: str, minimum: int, **values: object) -> None:

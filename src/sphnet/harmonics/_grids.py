@@ -20,13 +20,16 @@ import math
 
 import torch
 
+from sphnet._checks import as_int
 from sphnet.errors import ConfigError
 
 
 def _check_bandwidth(b: int) -> int:
-    if isinstance(b, bool) or not isinstance(b, int) or b < 1:
+    """``b`` as a Python int when it is a positive integer (:func:`sphnet._checks.as_int`)."""
+    value = as_int(b)
+    if value is None or value < 1:
         raise ConfigError(f"bandwidth must be a positive int, got {b!r}")
-    return b
+    return value
 
 
 def dh_grid(b: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -36,7 +39,7 @@ def dh_grid(b: int) -> tuple[torch.Tensor, torch.Tensor]:
         beta: `[2b]` float64, beta_j = pi (2j+1) / (4b).
         alpha: `[2b]` float64, alpha_k = 2 pi k / (2b).
     """
-    _check_bandwidth(b)
+    b = _check_bandwidth(b)
     j = torch.arange(2 * b, dtype=torch.float64)
     return math.pi * (2 * j + 1) / (4 * b), 2 * math.pi * j / (2 * b)
 
@@ -59,7 +62,7 @@ def dh_weights(b: int) -> torch.Tensor:
     Returns:
         `[2b]` float64; sum over beta and alpha of w_j is 4 pi.
     """
-    _check_bandwidth(b)
+    b = _check_bandwidth(b)
     beta, _ = dh_grid(b)
     j = torch.arange(2 * b, dtype=torch.float64)[:, None]
     k = torch.arange(b, dtype=torch.float64)[None, :]
@@ -73,4 +76,5 @@ def so3_weights(b: int) -> torch.Tensor:
     Returns:
         `[2b]` float64, w_j * 2 pi / (2b), indexed by beta.
     """
+    b = _check_bandwidth(b)
     return dh_weights(b) * (math.pi / b)

@@ -19,7 +19,8 @@ import math
 import torch
 import torch.nn.functional as F
 
-from sphnet.errors import InputArrayError
+from sphnet._checks import as_int
+from sphnet.errors import ConfigError, InputArrayError
 
 
 def s2_num_coeffs(l_max: int) -> int:
@@ -36,6 +37,15 @@ def so3_offset(l: int) -> int:
 def so3_num_coeffs(l_max: int) -> int:
     """Number of stored SO(3) coefficients of a real signal with degrees l < l_max."""
     return so3_offset(l_max)
+
+
+def _check_degree(owner: str, name: str, value: object, limit: int | None = None) -> int:
+    """``value`` as a Python int when it is an integer 0 <= value (< limit when given); ConfigError else."""
+    number = as_int(value)
+    if number is None or number < 0 or (limit is not None and number >= limit):
+        bound = f"0 <= {name} < {limit}" if limit is not None else f"{name} >= 0"
+        raise ConfigError(f"{owner}: {name} must be an int with {bound}, got {value!r}")
+    return number
 
 
 def _lmax_from_size(size: int, count) -> int:
@@ -58,23 +68,25 @@ def so3_lmax(coeffs: torch.Tensor) -> int:
 
 
 def so3_degree_block(coeffs: torch.Tensor, l: int) -> torch.Tensor:
-    """View of degree l: `[..., 2l+1, l+1]`, rows m = -l..l, columns n = 0..l."""
+    """View of degree l: `[..., 2l+1, l+1]`, rows m = -l..l, columns n = 0..l (0 <= l < L)."""
+    l = _check_degree("so3_degree_block", "l", l, so3_lmax(coeffs))
     return coeffs[..., so3_offset(l) : so3_offset(l + 1)].unflatten(-1, (2 * l + 1, l + 1))
 
 
 def s2_degree_block(coeffs: torch.Tensor, l: int) -> torch.Tensor:
-    """View of degree l: `[..., l+1]`, orders m = 0..l."""
+    """View of degree l: `[..., l+1]`, orders m = 0..l (0 <= l < L)."""
+    l = _check_degree("s2_degree_block", "l", l, s2_lmax(coeffs))
     return coeffs[..., s2_num_coeffs(l) : s2_num_coeffs(l + 1)]
 
 
 def s2_resize(coeffs: torch.Tensor, l_max: int) -> torch.Tensor:
-    """Truncate (l < l_max) or zero-pad S2 coefficients to degrees l < l_max."""
-    return _resize(coeffs, s2_num_coeffs(l_max))
+    """Truncate (l < l_max) or zero-pad S2 coefficients to degrees l < l_max (an int >= 0)."""
+    return _resize(coeffs, s2_num_coeffs(_check_degree("s2_resize", "l_max", l_max)))
 
 
 def so3_resize(coeffs: torch.Tensor, l_max: int) -> torch.Tensor:
-    """Truncate (l < l_max) or zero-pad SO(3) coefficients to degrees l < l_max."""
-    return _resize(coeffs, so3_num_coeffs(l_max))
+    """Truncate (l < l_max) or zero-pad SO(3) coefficients to degrees l < l_max (an int >= 0)."""
+    return _resize(coeffs, so3_num_coeffs(_check_degree("so3_resize", "l_max", l_max)))
 
 
 def _resize(coeffs: torch.Tensor, size: int) -> torch.Tensor:

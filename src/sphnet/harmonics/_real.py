@@ -107,7 +107,7 @@ def s2_fft_real(x: torch.Tensor, l_max: int | None = None) -> torch.Tensor:
 def s2_ifft_real(coeffs: torch.Tensor, b: int) -> torch.Tensor:
     """:func:`~sphnet.harmonics.s2_ifft` in real arithmetic: pairs `[..., P, 2]` -> real `[..., 2b, 2b]`."""
     L = _pairs_lmax(coeffs, s2_num_coeffs, "s2_ifft_real")
-    _check_grid(b, L, "s2_ifft_real")
+    b = _check_grid(b, L, "s2_ifft_real")
     lead = coeffs.shape[:-2]
     dft, wigner, index = _s2_tables(b, L, False, coeffs.dtype, coeffs.device)
     c = coeffs.reshape(-1, coeffs.shape[-2], 2)
@@ -191,14 +191,16 @@ def so3_fft_real(x: torch.Tensor, l_max: int | None = None) -> torch.Tensor:
     A = A.unflatten(-1, (2, L))
     X = torch.einsum("rjazn,zaym->rmnyj", A, alpha)  # [R, m, n, re/im, j]
     c = torch.einsum("rmnyj,mnlj->rmnly", X, wigner)  # [R, m, n, l, re/im]
-    c = c.reshape(c.shape[0], -1, 2).index_select(1, _so3_index(L, x.device))
+    c = c.reshape(c.shape[0], (2 * L - 1) * L * L, 2).index_select(
+        1, _so3_index(L, x.device)
+    )  # no -1: R may be 0
     return c.reshape(*lead, so3_num_coeffs(L), 2)
 
 
 def so3_ifft_real(coeffs: torch.Tensor, b: int) -> torch.Tensor:
     """:func:`~sphnet.harmonics.so3_ifft` in real arithmetic: pairs `[..., P, 2]` -> `[..., 2b, 2b, 2b]`."""
     L = _pairs_lmax(coeffs, so3_num_coeffs, "so3_ifft_real")
-    _check_grid(b, L, "so3_ifft_real")
+    b = _check_grid(b, L, "so3_ifft_real")
     lead = coeffs.shape[:-2]
     gamma, alpha = _so3_dft(b, L, False, coeffs.dtype, coeffs.device)
     wigner = _so3_wigner(b, L, False, coeffs.dtype, coeffs.device)

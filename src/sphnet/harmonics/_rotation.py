@@ -13,8 +13,17 @@ from __future__ import annotations
 
 import torch
 
+from sphnet.errors import InputArrayError
 from sphnet.harmonics._layout import s2_lmax, s2_num_coeffs, so3_lmax, so3_offset
 from sphnet.harmonics._wigner import wigner_D_matrices
+
+
+def _check_complex(coeffs: torch.Tensor, name: str) -> None:
+    """InputArrayError unless ``coeffs`` is a complex64 / complex128 tensor (the imaginary parts of real
+    input would otherwise be dropped in silence by the cast of the complex rotation matrices)."""
+    if not isinstance(coeffs, torch.Tensor) or coeffs.dtype not in (torch.complex64, torch.complex128):
+        got = coeffs.dtype if isinstance(coeffs, torch.Tensor) else type(coeffs).__name__
+        raise InputArrayError(f"{name}: expected complex coefficients (complex64 or complex128), got {got}")
 
 
 def _rotation_matrices(l_max: int, alpha, beta, gamma, like: torch.Tensor) -> list[torch.Tensor]:
@@ -27,6 +36,7 @@ def so3_rotate_coeffs(coeffs: torch.Tensor, alpha, beta, gamma) -> torch.Tensor:
 
     The angles may be floats or tensors broadcasting against ``coeffs.shape[:-1]``.
     """
+    _check_complex(coeffs, "so3_rotate_coeffs")
     L = so3_lmax(coeffs)
     blocks = []
     for l, rot in enumerate(_rotation_matrices(L, alpha, beta, gamma, coeffs)):
@@ -40,6 +50,7 @@ def s2_rotate_coeffs(coeffs: torch.Tensor, alpha, beta, gamma) -> torch.Tensor:
 
     The half layout (m >= 0) is expanded to all m with c_{l,-m} = (-1)^m conj(c_lm), rotated, and packed.
     """
+    _check_complex(coeffs, "s2_rotate_coeffs")
     L = s2_lmax(coeffs)
     blocks = []
     for l, rot in enumerate(_rotation_matrices(L, alpha, beta, gamma, coeffs)):

@@ -25,27 +25,39 @@ import torch
 import torch.nn.functional as F
 
 from sphnet._cache import tensor_cache
+from sphnet._checks import as_int
 from sphnet.errors import ConfigError, InputArrayError
 from sphnet.harmonics._grids import dh_weights, so3_weights
 from sphnet.harmonics._layout import (
     s2_degree_norms,
     s2_lmax,
+    s2_num_coeffs,
     so3_degree_norms,
     so3_lmax,
+    so3_num_coeffs,
 )
 from sphnet.harmonics._tables import s2_table, so3_plan, so3_table
 
+_REAL_DTYPES = (torch.float32, torch.float64)
+_COMPLEX_DTYPES = (torch.complex64, torch.complex128)
+
 
 def _grid_bandwidth(x: torch.Tensor, ndim: int, name: str) -> int:
+    """b of a real signal `x` on the SOFT grid: every one of its last ``ndim`` axes has size 2b >= 2.
+
+    Raises InputArrayError for anything but a float32 / float64 tensor of that form.
+    """
     if not isinstance(x, torch.Tensor):
         raise InputArrayError(f"{name}: expected a torch.Tensor, got {type(x).__name__}")
-    if x.is_complex() or not x.is_floating_point():
-        raise InputArrayError(f"{name}: expected a real floating-point signal, got dtype {x.dtype}")
+    if x.dtype not in _REAL_DTYPES:
+        raise InputArrayError(
+            f"{name}: expected a real floating-point (float32 or float64) signal, got dtype {x.dtype}"
+        )
     axes = "[..., beta, alpha, gamma]" if ndim == 3 else "[..., beta, alpha]"
     # comparisons rather than a set of the sizes: under torch.jit.trace the sizes are tensors
-    if x.dim() < ndim or any(s != x.shape[-1] for s in x.shape[-ndim:]) or x.shape[-1] % 2:
+    if x.dim() < ndim or any(s != x.shape[-1] for s in x.shape[-ndim:]) or x.shape[-1] % 2 or x.shape[-1] < 2:
         raise InputArrayError(
-            f"{name}: expected a signal {axes} with every grid axis of equal even size 2b, "
+            f"{name}: expected a signal {axes} (b >= 1) with every grid axis of equal even size 2b, "
             f"got shape {tuple(x.shape)}"
         )
     return int(x.shape[-1]) // 2  # a Python int for the table caches, also under torch.jit.trace
@@ -54,22 +66,32 @@ def _grid_bandwidth(x: torch.Tensor, ndim: int, name: str) -> int:
 def _check_lmax(l_max: int | None, b: int, name: str) -> int:
     if l_max is None:
         return b
-    if not 1 <= l_max <= b:
-        raise ConfigError(f"{name}: l_max must satisfy 1 <= l_max <= b = {b}, got {l_max}")
-    return int(l_max)
+    value = as_int(l_max)
+    if value is None or not 1 <= value <= b:
+        raise ConfigError(f"{name}: l_max must be an int with 1 <= l_max <= b = {b}, got {l_max!r}")
+    return value
 
 
-def _check_coeffs(c: torch.Tensor, name: str) -> None:
-    if not isinstance(c, torch.Tensor) or not c.is_complex():
+def _check_coeffs(c: torch.Tensor, name: str, lmax) -> int:
+    """L of packed coefficients `c` (``lmax`` reads it from the size); InputArrayError unless complex64 /
+    complex128 with at least one degree."""
+    if not isinstance(c, torch.Tensor) or c.dtype not in _COMPLEX_DTYPES:
         raise InputArrayError(
-            f"{name}: expected complex coefficients, got "
+            f"{name}: expected complex coefficients (complex64 or complex128), got "
             f"{c.dtype if isinstance(c, torch.Tensor) else type(c).__name__}"
         )
+    if c.dim() < 1 or c.shape[-1] == 0:
+        raise InputArrayError(
+            f"{name}: coeffs must be [..., P] with P >= 1 (at least degree 0), got shape {tuple(c.shape)}"
+        )
+    return lmax(c)
 
 
-def _check_grid(b: int, l_max: int, name: str) -> None:
-    if isinstance(b, bool) or not isinstance(b, int) or b < l_max:
-        raise ConfigError(f"{name}: grid bandwidth must be an int >= l_max = {l_max}, got {b!r}")
+def _check_grid(b: int, l_max: int, name: str) -> int:
+    value = as_int(b)
+    if value is None or value < l_max:
+        raise ConfigError(f"{name}: grid bandwidth b must be an int >= l_max = {l_max}, got {b!r}")
+    return value
 
 
 @tensor_cache(maxsize=64)
@@ -219,6 +241,19 @@ def _s2_device_plan(l_max: int, device: torch.device, dtype: torch.dtype):
     return flat_lm, norms
 
 
+def _empty_like_batch(x: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+    """The (empty) result of a transform of an empty batch `x`: zeros of ``shape`` in the other domain
+    (complex for a real `x`, real for a complex one), still attached to `x`'s graph."""
+    dtype = {
+        torch.float32: torch.complex64,
+        torch.float64: torch.complex128,
+        torch.complex64: torch.float32,
+        torch.complex128: torch.float64,
+    }[x.dtype]
+    anchor = x.sum().real * 0 if x.requires_grad else 0
+    return torch.zeros(shape, dtype=dtype, device=x.device) + anchor
+
+
 def so3_fft(x: torch.Tensor, l_max: int | None = None) -> torch.Tensor:
     """SO(3) Fourier transform of real signals.
 
@@ -232,6 +267,8 @@ def so3_fft(x: torch.Tensor, l_max: int | None = None) -> torch.Tensor:
     b = _grid_bandwidth(x, 3, "so3_fft")
     L = _check_lmax(l_max, b, "so3_fft")
     lead = x.shape[:-3]
+    if x.numel() == 0:  # an empty batch: FFT back ends refuse zero-sized transforms
+        return _empty_like_batch(x, (*lead, so3_num_coeffs(L)))
     c = _SO3FFT.apply(x.reshape(-1, 2 * b, 2 * b, 2 * b), L)
     return c.reshape(*lead, c.shape[-1])
 
@@ -246,10 +283,11 @@ def so3_ifft(coeffs: torch.Tensor, b: int) -> torch.Tensor:
     Returns:
         real `[..., 2b, 2b, 2b]` (beta, alpha, gamma).
     """
-    _check_coeffs(coeffs, "so3_ifft")
-    L = so3_lmax(coeffs)
-    _check_grid(b, L, "so3_ifft")
+    L = _check_coeffs(coeffs, "so3_ifft", so3_lmax)
+    b = _check_grid(b, L, "so3_ifft")
     lead = coeffs.shape[:-1]
+    if coeffs.numel() == 0:
+        return _empty_like_batch(coeffs, (*lead, 2 * b, 2 * b, 2 * b))
     x = _SO3IFFT.apply(coeffs.reshape(-1, coeffs.shape[-1]), b)
     return x.reshape(*lead, 2 * b, 2 * b, 2 * b)
 
@@ -268,6 +306,8 @@ def s2_fft(x: torch.Tensor, l_max: int | None = None) -> torch.Tensor:
     L = _check_lmax(l_max, b, "s2_fft")
     lead, dtype, device = x.shape[:-2], x.dtype, x.device
     R = math.prod(lead)
+    if R == 0:
+        return _empty_like_batch(x, (*lead, s2_num_coeffs(L)))
     flat_lm, norms = _s2_device_plan(L, device, dtype)
     table = s2_table(b, dtype, device)[:L, :, :L]  # [m, beta, l]
 
@@ -290,12 +330,13 @@ def s2_ifft(coeffs: torch.Tensor, b: int) -> torch.Tensor:
     Returns:
         real `[..., 2b, 2b]` (beta, alpha).
     """
-    _check_coeffs(coeffs, "s2_ifft")
-    L = s2_lmax(coeffs)
-    _check_grid(b, L, "s2_ifft")
+    L = _check_coeffs(coeffs, "s2_ifft", s2_lmax)
+    b = _check_grid(b, L, "s2_ifft")
     lead, device = coeffs.shape[:-1], coeffs.device
     dtype = coeffs.real.dtype
     R = math.prod(lead)
+    if R == 0:
+        return _empty_like_batch(coeffs, (*lead, 2 * b, 2 * b))
     flat_lm, norms = _s2_device_plan(L, device, dtype)
     table = s2_table(b, dtype, device)[:L, :, :L]  # [m, beta, l]
 

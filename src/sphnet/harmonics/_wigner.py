@@ -23,6 +23,9 @@ from collections.abc import Sequence
 
 import torch
 
+from sphnet._checks import as_int
+from sphnet.errors import ConfigError
+
 
 def _recursion_tables(m: torch.Tensor, n: torch.Tensor, beta: torch.Tensor, l_max: int):
     """Run the recursion for the pairs (m_e, n_e), m_e >= |n_e|, sorted by m, for l < l_max.
@@ -104,12 +107,21 @@ def wigner_d_packed(
     return out, offsets
 
 
+def _check_int(owner: str, name: str, value: object) -> int:
+    """``value`` as a Python int when it is an integer >= 0 (:func:`sphnet._checks.as_int`)."""
+    number = as_int(value)
+    if number is None or number < 0:
+        raise ConfigError(f"{owner}: {name} must be an int >= 0, got {value!r}")
+    return number
+
+
 def wigner_d_matrices(l_max: int, beta: torch.Tensor | float) -> list[torch.Tensor]:
-    """All Wigner small-d matrices of degree l < l_max at the angles ``beta``.
+    """All Wigner small-d matrices of degree l < l_max (an int >= 0) at the angles ``beta``.
 
     Returns:
         list over l of float64 `[*beta.shape, 2l+1, 2l+1]`, indexed [m+l, n+l].
     """
+    l_max = _check_int("wigner_d_matrices", "l_max", l_max)
     beta = torch.as_tensor(beta, dtype=torch.float64)
     shape = beta.shape
     flat = beta.reshape(-1)
@@ -133,7 +145,8 @@ def wigner_d_matrices(l_max: int, beta: torch.Tensor | float) -> list[torch.Tens
 
 
 def wigner_d_matrix(l: int, beta: torch.Tensor | float) -> torch.Tensor:
-    """Wigner small-d matrix of degree l: float64 `[*beta.shape, 2l+1, 2l+1]`, indexed [m+l, n+l]."""
+    """Wigner small-d matrix of degree l (an int >= 0): float64 `[*beta.shape, 2l+1, 2l+1]`, [m+l, n+l]."""
+    l = _check_int("wigner_d_matrix", "l", l)
     return wigner_d_matrices(l + 1, beta)[l]
 
 
@@ -145,6 +158,7 @@ def wigner_D_matrices(
     The angles broadcast against each other. Returns a list over l of complex128
     `[*shape, 2l+1, 2l+1]`, indexed [m+l, n+l].
     """
+    l_max = _check_int("wigner_D_matrices", "l_max", l_max)
     alpha, beta, gamma = torch.broadcast_tensors(
         *(torch.as_tensor(a, dtype=torch.float64) for a in (alpha, beta, gamma))
     )
@@ -161,4 +175,5 @@ def wigner_D_matrix(
     l: int, alpha: torch.Tensor | float, beta: torch.Tensor | float, gamma: torch.Tensor | float
 ) -> torch.Tensor:
     """Wigner D matrix of degree l (see :func:`wigner_D_matrices`): complex128 `[..., 2l+1, 2l+1]`."""
+    l = _check_int("wigner_D_matrix", "l", l)
     return wigner_D_matrices(l + 1, alpha, beta, gamma)[l]

@@ -35,7 +35,7 @@ GammaReduction = Literal["mean", "max"]
 
 def integrate_gamma(x: torch.Tensor, reduction: GammaReduction = "mean") -> torch.Tensor:
     """Reduce the gamma axis: `[..., 2b, 2b, 2b]` -> `[..., 2b, 2b]` ("mean" = (1/2pi) integral, or "max")."""
-    if x.ndim < 3 or not (x.shape[-1] == x.shape[-2] == x.shape[-3]):
+    if x.ndim < 3 or not (x.shape[-1] == x.shape[-2] == x.shape[-3]) or x.shape[-1] % 2 or x.shape[-1] < 2:
         raise InputArrayError(f"integrate_gamma: expected [..., 2b, 2b, 2b], got {list(x.shape)}")
     if reduction == "mean":
         return x.mean(dim=-1)

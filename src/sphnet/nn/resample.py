@@ -31,6 +31,7 @@ __all__ = ["SO3Resample", "so3_resample"]
 
 def so3_resample(x: torch.Tensor, b_in: int, b_out: int) -> torch.Tensor:
     """Band-limit to l < min(b_in, b_out) and resample: `[..., 2b_in, 2b_in, 2b_in]` -> `[..., 2b_out]*3`."""
+    check_positive_ints("so3_resample", b_in=b_in, b_out=b_out)
     side = 2 * b_in
     if x.ndim < 3 or tuple(x.shape[-3:]) != (side, side, side):
         raise InputArrayError(f"so3_resample: expected [..., {side}, {side}, {side}], got {list(x.shape)}")

@@ -44,7 +44,13 @@ from sphnet.errors import ConfigError, InputArrayError
 from sphnet.harmonics import s2_num_coeffs, so3_num_coeffs
 from sphnet.nn._arithmetic import s2_analysis, so3_synthesis
 from sphnet.nn.kernel_grids import S2KernelGrid
-from sphnet.nn.so3conv import _wigner_d_all, add_bias_to_coefficients, complex_dtype_of, kernel_dft_table
+from sphnet.nn.so3conv import (
+    _wigner_d_all,
+    add_bias_to_coefficients,
+    check_input_dtype,
+    complex_dtype_of,
+    kernel_dft_table,
+)
 
 __all__ = ["S2Conv"]
 
@@ -163,7 +169,8 @@ class S2Conv(nn.Module):
         z = torch.einsum("bilm,iojq->bolmjq", c, self.kernel_dft())  # channel mixing first
         z = z[..., self._p_mod]  # [b, o, l, m, j, p]: the residue q = p mod n_alpha
         y = torch.einsum("bolmjp,lpj->bolmp", z, self._dtab.to(coeffs.dtype))  # [b, o, l, m, p]
-        return y.reshape(batch, self.out_channels, -1).index_select(-1, self._perm)
+        # explicit sizes rather than -1, which is ambiguous for an empty batch
+        return y.reshape(batch, self.out_channels, L * (2 * L - 1) * L).index_select(-1, self._perm)
 
     def _spectral_forward_real(self, coeffs: torch.Tensor) -> torch.Tensor:
         """:meth:`spectral_forward` on pairs `[batch, in, P_S2, 2]` -> `[batch, out, P(L), 2]`."""
@@ -177,7 +184,7 @@ class S2Conv(nn.Module):
         z = torch.stack([z[0, 0] - z[1, 1], z[0, 1] + z[1, 0]])  # [re/im, b, o, l, m, j, q]
         z = z.index_select(-1, self._p_mod)  # the residue q = p mod n_alpha
         y = torch.einsum("ybolmjp,lpj->ybolmp", z, self._dtab.to(re.dtype))  # [re/im, b, o, l, m, p]
-        y = y.reshape(2, batch, self.out_channels, -1).index_select(-1, self._perm)
+        y = y.reshape(2, batch, self.out_channels, L * (2 * L - 1) * L).index_select(-1, self._perm)
         return y.permute(1, 2, 3, 0)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -187,6 +194,7 @@ class S2Conv(nn.Module):
             raise InputArrayError(
                 f"S2Conv: expected input [batch, {self.in_channels}, {side}, {side}], got {list(x.shape)}"
             )
+        check_input_dtype("S2Conv", x, self.weight)
         coeffs = s2_analysis(x, l_max=self.degrees)
         return so3_synthesis(
             add_bias_to_coefficients(self.spectral_forward(coeffs), self.bias), self.b_grid_out

@@ -46,6 +46,11 @@ def pad_sphere(x: torch.Tensor, pad: int) -> torch.Tensor:
     (alpha + pi, i.e. columns shifted by b), below the last row likewise across the south pole.
     Returns `[..., 2b + 2 pad, 2b + 2 pad]`.
     """
+    if isinstance(pad, bool) or not isinstance(pad, int) or pad < 0:
+        raise ConfigError(f"pad_sphere: pad must be an int >= 0, got {pad!r}")
+    if not isinstance(x, torch.Tensor) or x.ndim < 2:
+        got = list(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
+        raise InputArrayError(f"pad_sphere: expected a signal [..., 2b, 2b], got {got}")
     if pad == 0:
         return x
     n_beta, n_alpha = x.shape[-2:]
@@ -58,6 +63,18 @@ def pad_sphere(x: torch.Tensor, pad: int) -> torch.Tensor:
     bottom = torch.roll(x[..., -pad:, :].flip(-2), half, dims=-1)
     x = torch.cat([top, x, bottom], dim=-2)
     return torch.cat([x[..., -pad:], x, x[..., :pad]], dim=-1)
+
+
+def _check_s2_batch(owner: str, x: torch.Tensor, channels: int, side: int | None = None) -> None:
+    """InputArrayError unless ``x`` is `[batch, channels, 2b, 2b]` (2b = ``side`` when given, b >= 1)."""
+    ok = isinstance(x, torch.Tensor) and x.ndim == 4 and x.shape[1] == channels
+    ok = ok and x.shape[-1] == x.shape[-2] and x.shape[-1] % 2 == 0 and x.shape[-1] >= 2
+    if ok and side is not None:
+        ok = x.shape[-1] == side
+    if not ok:
+        grid = "2b, 2b" if side is None else f"{side}, {side}"
+        got = list(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
+        raise InputArrayError(f"{owner}: expected input [batch, {channels}, {grid}], got {got}")
 
 
 class S2GridConv(nn.Module):
@@ -96,6 +113,7 @@ class S2GridConv(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x `[batch, in, 2b, 2b]` -> `[batch, out, 2b, 2b]`."""
+        _check_s2_batch("S2GridConv", x, self.in_channels)
         return self.conv(pad_sphere(x, self.dilation * (self.kernel_size // 2)))
 
     def extra_repr(self) -> str:
@@ -169,12 +187,17 @@ class S2ZonalConv(nn.Module):
             bandwidth,
             rings,
         )
+        if spacing is not None and (
+            isinstance(spacing, bool) or not isinstance(spacing, int | float) or not 0.0 < spacing <= math.pi
+        ):
+            raise ConfigError(f"S2ZonalConv: spacing must be an angle in (0, pi] radians, got {spacing!r}")
         self.spacing = math.pi / (2 * bandwidth) if spacing is None else float(spacing)
         self.weight = nn.Parameter(
             torch.randn(in_channels, out_channels, rings) / math.sqrt(in_channels * rings)
         )
         self.bias = nn.Parameter(torch.zeros(out_channels)) if bias else None
-        response = zonal_degree_response(bandwidth, rings, self.spacing).to(torch.float32)
+        # float64, rounded to the weights' dtype when used: exact after .double() as well
+        response = zonal_degree_response(bandwidth, rings, self.spacing)
         self.register_buffer("_response", response, persistent=False)  # [rings, l]
         degree = torch.cat([torch.full((l + 1,), l) for l in range(bandwidth)])
         self.register_buffer("_degree", degree, persistent=False)  # packed S2 index -> l
@@ -185,6 +208,7 @@ class S2ZonalConv(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x `[batch, in, 2b, 2b]` -> `[batch, out, 2b, 2b]`."""
+        _check_s2_batch("S2ZonalConv", x, self.in_channels, 2 * self.bandwidth)
         coeffs = s2_analysis(x)  # [batch, in, b (b + 1) / 2] (pairs [..., 2] in real arithmetic)
         mixing = self.degree_mixing()[self._degree]  # [n, out, in]
         if coeffs.is_complex():

@@ -83,6 +83,19 @@ def add_bias_to_coefficients(coeffs: torch.Tensor, bias: torch.Tensor | None) ->
     return torch.cat([dc, coeffs[..., 1:]], dim=-1)
 
 
+def check_input_dtype(owner: str, x: torch.Tensor, weight: torch.Tensor) -> None:
+    """InputArrayError unless ``x`` has the layer's dtype (that of ``weight``), float32 or float64.
+
+    The spectral layers compute in complex64 / complex128 with the layer's tables, so a float16 input, an
+    integer one, or a float64 input to a float32 layer (and the reverse) cannot be evaluated.
+    """
+    if x.dtype != weight.dtype or x.dtype not in (torch.float32, torch.float64):
+        raise InputArrayError(
+            f"{owner}: expected a float32 or float64 input of the layer's dtype {weight.dtype} (move the "
+            f"layer with .to(dtype) or cast the input), got {x.dtype}"
+        )
+
+
 def complex_dtype_of(dtype: torch.dtype) -> torch.dtype:
     """complex64 for float32, complex128 for float64."""
     if dtype == torch.float32:
@@ -289,11 +302,17 @@ class SO3Conv(nn.Module):
         w = torch.einsum("iojac,zacqr->zqijro", self.weight * self.scaling, table)
         return w.reshape(2, grid.n_alpha, -1, self.out_channels)
 
+    def _perm_size(self, chunk: int) -> int:
+        """Number of coefficients (l, m, p) of degree chunk ``chunk``: sum over its l of (2l+1)(l+1)."""
+        return int(getattr(self, f"_perm{chunk}").numel())
+
     def _chunk_product(self, src: torch.Tensor, w: torch.Tensor, chunk: int) -> torch.Tensor:
         """Spectral product of one chunk of degrees: src `[batch, in, 2P+1]` -> `[batch, out, P_chunk]`."""
         start, end, rows = self._chunks[chunk]
         batch = src.shape[0]
         n_alpha = self.kernel_grid.n_alpha
+        if batch == 0:  # views with -1 are ambiguous on empty tensors
+            return src.new_zeros(0, self.out_channels, self._perm_size(chunk)) + 0 * (w.sum() + src.sum())
         dtab = self._dtab.to(src.real.dtype)
         n_beta, period = self.kernel_grid.n_beta, self.period
         # Without autograd each degree writes its rows of G straight into one buffer (one copy); with
@@ -332,6 +351,8 @@ class SO3Conv(nn.Module):
         start, end, rows = self._chunks[chunk]
         batch = src.shape[1]
         n_alpha, n_beta, period = self.kernel_grid.n_alpha, self.kernel_grid.n_beta, self.period
+        if batch == 0:  # views with -1 are ambiguous on empty tensors
+            return src.new_zeros(0, self.out_channels, self._perm_size(chunk), 2) + 0 * (w.sum() + src.sum())
         dtab = self._dtab.to(src.dtype)
         g_lo = self._degree_meta[start][0]
         g_hi = self._degree_meta[end - 1][0] + (2 * end - 1) * period * self._degree_meta[end - 1][2]
@@ -390,6 +411,7 @@ class SO3Conv(nn.Module):
                 f"SO3Conv: expected input [batch, {self.in_channels}, {side}, {side}, {side}], "
                 f"got {list(x.shape)}"
             )
+        check_input_dtype("SO3Conv", x, self.weight)
         return self.forward_coefficients(so3_analysis(x, l_max=self.degrees))
 
     def forward_coefficients(self, coeffs: torch.Tensor) -> torch.Tensor:
