@@ -443,3 +443,16 @@ def folder_lock(folder: str | os.PathLike[str], what: str) -> Iterator[FolderLoc
             pass
         finally:
             os.close(fd)
+
+
+def yaml_problem(err: Exception) -> str:
+    """What a YAML parser error (``yaml.YAMLError``) found and where, on one line: ``line L, column C:
+    problem (context)`` with 1-based positions when the parser gives them, else its first line."""
+    problem = getattr(err, "problem", None)
+    mark = getattr(err, "problem_mark", None)
+    if problem is None:
+        lines = str(err).strip().splitlines()
+        return lines[0] if lines else type(err).__name__
+    context = getattr(err, "context", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return f"{where}{problem}" + (f" ({context})" if context else "")

@@ -11,6 +11,11 @@ works everywhere a name does::
       - {name: car, color: [100, 150, 245]}
     aliases: {unlabelled: ignore}   # optional: other spellings of class names
 
+Class names are strings; a class named ``ignore``, ``unlabeled``, ``unlabelled`` or ``void`` must be the
+first; a colour is three integers 0..255 (a class without one gets a generated colour); the name of a
+shipped taxonomy means its classes and colours (a taxonomy of other classes needs a name of its own). A
+key written twice in one mapping of a taxonomy or map YAML is an error, never a silent overwrite.
+
 Shipped: ``sphnet5`` (the paper's five classes, the default: 0 ignore, 1 vehicle, 2 person, 3 ground,
 4 man-made, 5 vegetation), ``semantickitti19`` (SemanticKITTI's 19 benchmark classes, semantic-kitti-api's
 learning map) and ``nuscenes16`` (the nuScenes-lidarseg challenge's 16 classes).
@@ -44,6 +49,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from sphnet._io import yaml_problem
 from sphnet.errors import LabelMapError
 
 __all__ = [
@@ -84,7 +90,8 @@ def _palette(n: int) -> np.ndarray:
     Knuth's multiplicative hash, which spreads neighbouring ids over the colour cube."""
     h = (np.arange(n, dtype=np.uint64) * np.uint64(2654435761)) & np.uint64(0xFFFFFF)
     rgb = np.stack([(h >> np.uint64(s)) & np.uint64(0xFF) for s in (16, 8, 0)], axis=1).astype(np.uint8)
-    rgb[0] = 0
+    if n:
+        rgb[0] = 0
     return rgb
 
 
@@ -126,8 +133,13 @@ class Taxonomy:
             keys[_key(n)] = i
         for alias, target in self.aliases.items():
             if _key(target) not in keys:
-                raise LabelMapError(f"{where}: alias '{alias}' names the unknown class '{target}'")
-            keys.setdefault(_key(alias), keys[_key(target)])
+                raise LabelMapError(f"{where}: 'aliases': alias '{alias}' names the unknown class '{target}'")
+            taken = keys.setdefault(_key(alias), keys[_key(target)])
+            if taken != keys[_key(target)]:
+                raise LabelMapError(
+                    f"{where}: 'aliases': alias '{alias}' -> '{target}' is already a spelling of the class "
+                    f"'{names[taken]}'; expected aliases that are no other class's name or alias"
+                )
         colors = np.asarray(self.colors)
         if colors.shape != (len(names), 3) or (colors.size and (colors.min() < 0 or colors.max() > 255)):
             raise LabelMapError(
@@ -176,8 +188,16 @@ class Taxonomy:
         return self.colors[classes.astype(np.int64)]
 
     def to_dict(self) -> dict[str, Any]:
-        """What checkpoints store: ``{"name", "class_names", "colors"}`` in plain types."""
-        return {"name": self.name, "class_names": list(self.class_names), "colors": self.colors.tolist()}
+        """What checkpoints store: ``{"name", "class_names", "colors"}`` in plain types, and ``aliases``
+        when the taxonomy has any (a user's label maps may name classes by them)."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "class_names": list(self.class_names),
+            "colors": self.colors.tolist(),
+        }
+        if self.aliases:
+            out["aliases"] = {str(k): str(v) for k, v in self.aliases.items()}
+        return out
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, source: str | None = None) -> Taxonomy:
@@ -185,10 +205,12 @@ class Taxonomy:
         try:
             names = [str(n) for n in d["class_names"]]
             colors = d.get("colors")
+            aliases = d.get("aliases") or {}
             return cls(
                 name=str(d.get("name") or "custom"),
                 class_names=tuple(names),
                 colors=_palette(len(names)) if colors is None else np.asarray(colors),
+                aliases={str(k): str(v) for k, v in dict(aliases).items()},
                 source=source,
             )
         except (KeyError, TypeError, ValueError) as err:
@@ -229,14 +251,82 @@ def _read_text(path: Path, what: str) -> str:
         raise LabelMapError(f"{path}: {what} cannot be read ({err})") from None
 
 
+class _DuplicateKey(yaml.YAMLError):
+    """A key written twice in one YAML mapping (PyYAML would keep the last silently)."""
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key written twice in one mapping: in a label map the second
+    ``vehicle:`` would silently drop the raw ids of the first."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        """The mapping of ``node``; :class:`_DuplicateKey` for a key its own entries repeat."""
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # '<<' merges may be overridden, as YAML means
+            key = self.construct_object(key_node, deep=True)
+            try:
+                repeated = key in seen
+                seen.add(key)
+            except TypeError:  # an unhashable key: SafeLoader's own error follows
+                continue
+            if repeated:
+                raise _DuplicateKey(
+                    f"key '{key}' occurs twice in one mapping (line {key_node.start_mark.line + 1}); "
+                    "expected each key once"
+                )
+        return super().construct_mapping(node, deep=deep)
+
+
 def _read_yaml(text: str, source: str, what: str) -> dict[str, Any]:
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass: plain data only
+    except _DuplicateKey as err:
+        raise LabelMapError(f"{source}: {what}: {err}") from None
     except yaml.YAMLError as err:
-        raise LabelMapError(f"{source}: {what} is not valid YAML ({str(err).splitlines()[0]})") from err
+        raise LabelMapError(f"{source}: {what} is not valid YAML ({yaml_problem(err)})") from err
     if not isinstance(doc, dict):
         raise LabelMapError(f"{source}: {what} must be a YAML mapping")
     return doc
+
+
+#: Class names (:func:`_key`) that only the ignore class, id 0, may have.
+_IGNORE_NAMES = frozenset({"ignore", "ignored", "unlabeled", "unlabelled", "void"})
+_COLOR_FORM = "[r, g, b], three integers 0..255"
+
+
+def _class_entry(entry: Any, i: int, source: str) -> tuple[str, np.ndarray | None]:
+    """Name and colour (None: none given) of entry ``i`` of a taxonomy YAML's ``classes``.
+
+    Raises:
+        LabelMapError: an entry that is no ``{name: NAME, color: [r, g, b]}``, naming the file and entry.
+    """
+    where = f"{source}: classes[{i}]"
+    if not isinstance(entry, dict) or "name" not in entry:
+        raise LabelMapError(f"{where}: expected {{name: NAME, color: [r, g, b]}}, got {entry!r}")
+    name = entry["name"]
+    if not isinstance(name, str):
+        raise LabelMapError(
+            f"{where}: 'name' must be a string (quoted where YAML reads a number, yes/no, null), got {name!r}"
+        )
+    extra = sorted(f"'{k}'" for k in set(entry) - {"name", "color"})
+    if extra:
+        raise LabelMapError(f"{where} ('{name}'): unknown key(s) {', '.join(extra)}; known: name, color")
+    if i > 0 and _key(name) in _IGNORE_NAMES:
+        raise LabelMapError(
+            f"{where}: '{name}' is an ignore class; expected the ignore class first (classes[0], id 0)"
+        )
+    color = entry.get("color")
+    if color is None:
+        return name, None
+    if (
+        not isinstance(color, list)
+        or len(color) != 3
+        or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in color)
+    ):
+        raise LabelMapError(f"{where} ('{name}'): 'color' must be {_COLOR_FORM}, got {color!r}")
+    return name, np.array(color, dtype=np.uint8)
 
 
 def _parse_taxonomy(text: str, *, source: str, fallback_name: str) -> Taxonomy:
@@ -247,31 +337,35 @@ def _parse_taxonomy(text: str, *, source: str, fallback_name: str) -> Taxonomy:
             f"{source}: unknown taxonomy key(s) {', '.join(sorted(map(str, unknown)))}; "
             "known: name, description, classes, aliases"
         )
+    name = doc.get("name")
+    if name is not None and not isinstance(name, str):
+        raise LabelMapError(f"{source}: 'name' must be a string, got {name!r}")
     classes = doc.get("classes")
     form = "a list of {name: NAME, color: [r, g, b]} in id order, the ignore class first"
-    if not isinstance(classes, list) or not all(isinstance(c, dict) and "name" in c for c in classes):
+    if not isinstance(classes, list):
         raise LabelMapError(f"{source}: 'classes' must be {form}")
+    if not 2 <= len(classes) <= _MAX_CLASSES:
+        raise LabelMapError(
+            f"{source}: 'classes' must list 2..{_MAX_CLASSES} classes (the ignore class first), "
+            f"got {len(classes)}"
+        )
     aliases = doc.get("aliases") or {}
-    if not isinstance(aliases, dict):
-        raise LabelMapError(f"{source}: 'aliases' must map another spelling -> class name")
-    names = [str(c["name"]) for c in classes]
-    given = [c.get("color") for c in classes]
-    colors = _palette(len(names))
-    try:
-        for i, color in enumerate(given):
-            if color is not None:
-                colors[i] = np.asarray(color, dtype=np.int64)
-    except (TypeError, ValueError, OverflowError) as err:
-        raise LabelMapError(f"{source}: class colours must be [r, g, b] with 0..255 each ({err})") from None
-    if any(c is not None and (np.asarray(c).shape != (3,) or min(c) < 0 or max(c) > 255) for c in given):
-        raise LabelMapError(f"{source}: class colours must be [r, g, b] with 0..255 each")
+    if not isinstance(aliases, dict) or not all(
+        isinstance(k, str) and isinstance(v, str) for k, v in aliases.items()
+    ):
+        raise LabelMapError(f"{source}: 'aliases' must map another spelling -> class name (strings)")
+    entries = [_class_entry(c, i, source) for i, c in enumerate(classes)]
+    colors = _palette(len(entries))
+    for i, (_, color) in enumerate(entries):
+        if color is not None:
+            colors[i] = color
     try:
         return Taxonomy(
-            name=str(doc.get("name") or fallback_name),
-            class_names=tuple(names),
+            name=name or fallback_name,
+            class_names=tuple(n for n, _ in entries),
             colors=colors,
             description=str(doc.get("description") or ""),
-            aliases={str(k): str(v) for k, v in aliases.items()},
+            aliases=dict(aliases),
             source=source,
         )
     except LabelMapError as err:
@@ -294,7 +388,9 @@ def load_taxonomy(name_or_path: str | os.PathLike[str] | Taxonomy | None = None)
     text = DEFAULT_TAXONOMY if name_or_path is None else str(name_or_path)
     if _is_path(text):
         path = Path(text)
-        return _parse_taxonomy(_read_text(path, "taxonomy"), source=str(path), fallback_name=path.stem)
+        taxonomy = _parse_taxonomy(_read_text(path, "taxonomy"), source=str(path), fallback_name=path.stem)
+        _check_shipped_name(taxonomy, str(path))
+        return taxonomy
     key = text.strip().lower()
     if key in _TAXONOMIES:
         return _TAXONOMIES[key]
@@ -312,6 +408,22 @@ def load_taxonomy(name_or_path: str | os.PathLike[str] | Taxonomy | None = None)
 
 
 _TAXONOMIES: dict[str, Taxonomy] = {}
+
+
+def _check_shipped_name(taxonomy: Taxonomy, source: str) -> None:
+    """Refuse a user's taxonomy file that takes the name of a shipped taxonomy but not its classes and
+    colours: sphnet would pick the shipped label maps for it by that name, and a checkpoint of it would be
+    read as the shipped taxonomy (and refused for its other classes) at evaluation."""
+    key = taxonomy.name.strip().lower()
+    if key not in available_taxonomies():
+        return
+    shipped = load_taxonomy(key)
+    if taxonomy.class_names != shipped.class_names or not np.array_equal(taxonomy.colors, shipped.colors):
+        raise LabelMapError(
+            f"{source}: 'name': '{taxonomy.name}' is the name of a shipped taxonomy with other classes or "
+            f"colours ({', '.join(shipped.class_names)}); expected a name of your own for your classes"
+        )
+
 
 #: The paper's five classes, sphnet's default taxonomy.
 SPHNET5: Taxonomy = load_taxonomy(DEFAULT_TAXONOMY)
@@ -400,7 +512,7 @@ class LabelMap:
         table: dict[int, int] = {}
         names = taxonomy.class_names
         for cname, raws in classes.items():
-            cid = taxonomy.class_id(cname)
+            cid = _class_of(taxonomy, cname, name, "classes")
             if raws is None:
                 continue
             if isinstance(raws, str | bytes) or not isinstance(raws, Iterable):
@@ -423,11 +535,11 @@ class LabelMap:
                 raise LabelMapError(
                     f"label map '{name}': 'inverse' of '{cname}' must be a raw id, got {raw!r}"
                 )
-            representatives[taxonomy.class_id(cname)] = int(raw)
+            representatives[_class_of(taxonomy, cname, name, "inverse")] = int(raw)
         return cls(
             name=name,
             table=table,
-            default=None if default is None else taxonomy.class_id(default),
+            default=None if default is None else _class_of(taxonomy, default, name, "default"),
             raw_names=dict(raw_names or {}),
             source=source,
             taxonomy=taxonomy,
@@ -506,6 +618,15 @@ class LabelMap:
             "inverse": {names[c]: int(r) for c, r in sorted(self.representatives.items())},
             "names": {int(k): v for k, v in sorted(self.raw_names.items())},
         }
+
+
+def _class_of(taxonomy: Taxonomy, name_or_id: Any, map_name: str, key: str) -> int:
+    """:meth:`Taxonomy.class_id` of a class a label map names under ``key``; its LabelMapError names the
+    map and the key."""
+    try:
+        return taxonomy.class_id(name_or_id)
+    except LabelMapError as err:
+        raise LabelMapError(f"label map '{map_name}': '{key}': {err}") from None
 
 
 _ALIASES = {
@@ -604,9 +725,17 @@ def _parse_label_map(text: str, *, source: str, fallback_name: str, taxonomy: Ta
             f"{source}: unknown label map key(s) {', '.join(sorted(map(str, unknown_keys)))}; "
             "known: name, taxonomy, description, default, classes, inverse, names"
         )
-    declared = str(doc.get("taxonomy") or DEFAULT_TAXONOMY)
+    map_name = doc.get("name")
+    if map_name is not None and not isinstance(map_name, str):
+        raise LabelMapError(f"{source}: 'name' must be a string, got {map_name!r}")
+    given = doc.get("taxonomy")
+    if given is not None and not isinstance(given, str):
+        raise LabelMapError(
+            f"{source}: 'taxonomy' must be a taxonomy's name or the path of its YAML, got {given!r}"
+        )
+    declared = given or DEFAULT_TAXONOMY
     if taxonomy is not None:
-        if declared != taxonomy.name and not (_is_path(declared) and _declared(declared, source) == taxonomy):
+        if not _declares(declared, source, taxonomy):
             raise LabelMapError(
                 f"{source}: the label map is for taxonomy '{declared}'"
                 f"{' (no taxonomy key)' if 'taxonomy' not in doc else ''}, the run uses '{taxonomy.name}'; "
@@ -615,17 +744,26 @@ def _parse_label_map(text: str, *, source: str, fallback_name: str, taxonomy: Ta
     else:
         taxonomy = _declared(declared, source)
     names = doc.get("names") or {}
+    names_form = f"{source}: 'names' must map raw id (an integer) -> raw class name"
     if not isinstance(names, dict):
-        raise LabelMapError(f"{source}: 'names' must map raw id -> name")
+        raise LabelMapError(names_form)
+    raw_names: dict[int, str] = {}
+    for k, v in names.items():
+        try:
+            if isinstance(k, bool):
+                raise ValueError(k)
+            raw_names[int(k)] = str(v)
+        except (TypeError, ValueError):
+            raise LabelMapError(f"{names_form}, got the key {k!r}") from None
     inverse = doc.get("inverse") or {}
     if not isinstance(inverse, dict):
         raise LabelMapError(f"{source}: 'inverse' must map class name -> raw id")
     try:
         return LabelMap.from_classes(
-            str(doc.get("name") or fallback_name),
+            map_name or fallback_name,
             doc["classes"],
             default=doc.get("default"),
-            raw_names={int(k): str(v) for k, v in names.items()},
+            raw_names=raw_names,
             source=source,
             taxonomy=taxonomy,
             inverse=inverse,
@@ -636,11 +774,48 @@ def _parse_label_map(text: str, *, source: str, fallback_name: str, taxonomy: Ta
         raise LabelMapError(f"{source}: malformed label map ({err})") from err
 
 
+def _declared_path(declared: str, source: str) -> Path:
+    """The file a map's ``taxonomy`` path names: relative paths are relative to the map's folder."""
+    if not Path(declared).is_absolute() and not source.startswith("sphnet:"):
+        return Path(source).parent / declared
+    return Path(declared)
+
+
 def _declared(declared: str, source: str) -> Taxonomy:
-    """The taxonomy a map file names: a shipped name, or a YAML path relative to the map's folder."""
-    if _is_path(declared) and not Path(declared).is_absolute() and not source.startswith("sphnet:"):
-        declared = str(Path(source).parent / declared)
-    return load_taxonomy(declared)
+    """The taxonomy a map file names: a shipped name, or a YAML path relative to the map's folder.
+
+    Raises:
+        LabelMapError: naming the map file and its ``taxonomy`` key, when that taxonomy cannot be loaded.
+    """
+    target = str(_declared_path(declared, source)) if _is_path(declared) else declared
+    try:
+        return load_taxonomy(target)
+    except LabelMapError as err:
+        raise LabelMapError(f"{source}: 'taxonomy': {err}") from None
+
+
+def _declares(declared: str, source: str, taxonomy: Taxonomy) -> bool:
+    """Whether a map's ``taxonomy`` value names ``taxonomy``: by its name, or by the path of its YAML.
+
+    A path whose file is gone (a checkpoint carries the taxonomy; its YAML may have been moved) names
+    ``taxonomy`` when the file's stem is the taxonomy's name, as a YAML without a ``name`` key would be.
+
+    Raises:
+        LabelMapError: a path of another stem that does not exist, or a taxonomy YAML that is malformed.
+    """
+    if declared == taxonomy.name:
+        return True
+    if not _is_path(declared):
+        return False
+    path = _declared_path(declared, source)
+    if not path.exists():
+        if path.stem == taxonomy.name:
+            return True
+        raise LabelMapError(
+            f"{source}: 'taxonomy': {path} does not exist and the taxonomy asked for is "
+            f"'{taxonomy.name}'; expected 'taxonomy: {taxonomy.name}' or the path of its YAML"
+        )
+    return _declared(declared, source) == taxonomy
 
 
 def dataset_raw_ids(dataset: str) -> dict[int, str]:

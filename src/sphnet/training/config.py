@@ -23,6 +23,7 @@ from typing import Any, Literal
 
 import yaml
 
+from sphnet._io import yaml_problem
 from sphnet.errors import ConfigError, InputFileError
 
 __all__ = [
@@ -592,18 +593,6 @@ def apply_overrides(config: TrainConfig, overrides: list[str] | tuple[str, ...])
     return config
 
 
-def _yaml_problem(err: yaml.YAMLError) -> str:
-    """What the YAML parser found and where (1-based line and column), on one line."""
-    problem = getattr(err, "problem", None)
-    mark = getattr(err, "problem_mark", None)
-    if problem is None:
-        lines = str(err).strip().splitlines()
-        return lines[0] if lines else type(err).__name__
-    context = getattr(err, "context", None)
-    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-    return f"{where}{problem}" + (f" ({context})" if context else "")
-
-
 def load_config(
     path: str | os.PathLike[str] | None, overrides: list[str] | tuple[str, ...] = ()
 ) -> TrainConfig:
@@ -622,7 +611,7 @@ def load_config(
         try:
             loaded = yaml.safe_load(text)
         except yaml.YAMLError as err:
-            raise InputFileError(p, f"not valid YAML ({_yaml_problem(err)})") from None
+            raise InputFileError(p, f"not valid YAML ({yaml_problem(err)})") from None
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):
