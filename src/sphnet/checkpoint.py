@@ -196,9 +196,12 @@ def _sensors_of_version_1(config: Any) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
-def export_weights(source: str | os.PathLike[str], target: str | os.PathLike[str]) -> None:
-    """Copy a checkpoint without its training state (optimiser, scheduler, RNG): what inference needs."""
-    ckpt = load_checkpoint(source)
+def export_weights(
+    source: str | os.PathLike[str] | Mapping[str, Any], target: str | os.PathLike[str]
+) -> None:
+    """Copy a checkpoint (a file, or one already loaded by :func:`load_checkpoint`) without its training
+    state (optimiser, scheduler, RNG): what inference needs."""
+    ckpt = source if isinstance(source, Mapping) else load_checkpoint(source)
     save_checkpoint(target, **{k: ckpt[k] for k in _KEYS if k != "training"})
 
 

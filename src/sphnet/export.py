@@ -412,7 +412,7 @@ def export_model(
     ckpt = load_checkpoint(source, map_location="cpu")
     model, projection = model_from_checkpoint(ckpt)  # every format: a model that cannot be rebuilt is refused
     if meta_path is None:
-        export_weights(source, target)
+        export_weights(ckpt, target)
         return ExportResult(target, format, None, (), (), None)
     data, result = export_network(model, projection, format, check=check, what=str(checkpoint))
     point_head = bool(model.input_spec.point_head)

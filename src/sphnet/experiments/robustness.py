@@ -413,18 +413,23 @@ def _rows(report: dict[str, Any], sweep: Sweep, line: str) -> list[dict[str, Any
     return rows
 
 
-def _simulated(ds: LidarDataset) -> bool:
-    """Whether the first scan of ``ds`` was written by sphnet's simulator (its ``sensor.yaml`` names the
-    scene and seed, so the tilt sweep can simulate the same scenes); an empty dataset counts as simulated
-    (it raises later, as every root without labelled scans)."""
-    if not len(ds):
-        return True
-    config = ds[0].scan.metadata.get("sensor_config")
-    return (
+def _simulated_scene(ds: LidarDataset) -> tuple[str, int] | None:
+    """(scene kind, seed) of the first scan of ``ds`` when sphnet's simulator wrote it (its ``sensor.yaml``
+    names both, so the tilt sweep can simulate the same scenes); None for other data or an empty ``ds``."""
+    config = ds[0].scan.metadata.get("sensor_config") if len(ds) else None
+    if (
         isinstance(config, dict)
         and isinstance(config.get("seed"), int)
         and isinstance(config.get("scene"), str)
-    )
+    ):
+        return config["scene"], config["seed"]
+    return None
+
+
+def _simulated(ds: LidarDataset) -> bool:
+    """Whether ``ds`` holds simulated scans (:func:`_simulated_scene`); an empty dataset counts as simulated
+    (it raises later, as every root without labelled scans)."""
+    return not len(ds) or _simulated_scene(ds) is not None
 
 
 def _tilt_source(datasets: Sequence[LidarDataset], seed: int) -> tuple[str, str, int]:
@@ -434,14 +439,8 @@ def _tilt_source(datasets: Sequence[LidarDataset], seed: int) -> tuple[str, str,
         return DEFAULT_TILT_SENSOR, "urban", seed
     known = set(list_sensors())
     sensor = next((s for s in datasets[0].sensors() if s in known), DEFAULT_TILT_SENSOR)
-    config = datasets[0][0].scan.metadata.get("sensor_config") if len(datasets[0]) else None
-    if (
-        isinstance(config, dict)
-        and isinstance(config.get("seed"), int)
-        and isinstance(config.get("scene"), str)
-    ):
-        return sensor, config["scene"], config["seed"]
-    return sensor, "urban", seed
+    scene = _simulated_scene(datasets[0])
+    return (sensor, *scene) if scene is not None else (sensor, "urban", seed)
 
 
 def run_robustness(

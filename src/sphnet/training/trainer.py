@@ -1003,7 +1003,7 @@ class Trainer:
             run.model, run.projection, device=run.device, decoder=decoder, taxonomy=run.taxonomy
         )
         metrics = SegmentationMetrics.of(run.taxonomy)
-        for label, dataset in run.val_sets:
+        for index, (label, dataset) in enumerate(run.val_sets):
             count = len(dataset) if cfg.data.val_scans is None else min(cfg.data.val_scans, len(dataset))
             samples = DataLoader(
                 _Guarded(torch.utils.data.Subset(dataset, range(count)), f"validation scan of {label}"),
@@ -1024,9 +1024,8 @@ class Trainer:
             ):
                 pass
             if loop.scans == 0:
-                key = f"data.val.{[name for name, _ in run.val_sets].index(label)}"
                 raise _unlabelled_error(
-                    label, key, str(dataset.root), f"none of its {count} scans has labels"
+                    label, f"data.val.{index}", str(dataset.root), f"none of its {count} scans has labels"
                 )
         run.model.train(was_training)
         return metrics.report()
