@@ -9,6 +9,7 @@ import torch
 
 from sphnet.errors import ConfigError, InputArrayError
 from sphnet.projection import (
+    DEFAULT_MAX_RANGE,
     InputSpec,
     RangeNormalization,
     RangeProjection,
@@ -242,3 +243,17 @@ def test_a_point_beyond_the_maximum_range_changes_nothing_else_and_gets_label_0(
         a = projection.decode(after, logits, method=method).points
         b = projection.decode(before, logits, method=method).points
         assert torch.equal(a[:-1], b) and int(a[-1]) == 0, method
+
+
+@pytest.mark.parametrize(
+    ("kind", "spec"),
+    [("sphere", InputSpec("sphere", 2, bandwidth=8)), ("range_image", InputSpec("range_image", 1))],
+)
+def test_config_max_range_defaults_only_when_absent_and_refuses_zero(kind: str, spec: InputSpec) -> None:
+    cls = type(PROJECTIONS[kind])
+    assert cls.from_options({}, spec).max_range == DEFAULT_MAX_RANGE
+    assert cls.from_options({"max_range": None}, spec).max_range == DEFAULT_MAX_RANGE
+    assert cls.from_options({"max_range": 80}, spec).max_range == 80.0
+    for bad in (0, -5.0, "far", float("inf")):
+        with pytest.raises(ConfigError, match=r"projection\.max_range.*got"):
+            cls.from_options({"max_range": bad}, spec)

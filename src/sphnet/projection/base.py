@@ -506,6 +506,20 @@ def check_max_range(max_range: float) -> float:
     return float(max_range)
 
 
+def max_range_option(options: Mapping[str, Any]) -> float:
+    """The config's ``max_range`` in metres (:data:`DEFAULT_MAX_RANGE` where absent or None); ConfigError
+    naming the key for anything but a positive finite number (0 does not mean the default)."""
+    value = options.get("max_range")
+    if value is None:
+        return DEFAULT_MAX_RANGE
+    try:
+        return check_max_range(value)
+    except ConfigError:
+        raise ConfigError(
+            f"config key 'projection.max_range': expected a positive finite number of metres, got {value!r}"
+        ) from None
+
+
 def check_labels(labels: ArrayLike, num_points: int, device: torch.device) -> torch.Tensor:
     """Validated int64 tensor `[N]` of non-negative class ids on ``device`` (numpy or torch input)."""
     if isinstance(labels, np.ndarray):

@@ -63,6 +63,7 @@ from sphnet.projection.base import (
     RangeNormalization,
     SharedDecode,
     check_max_range,
+    max_range_option,
     register_projection,
 )
 
@@ -597,7 +598,7 @@ class RangeProjection(SharedDecode):
             fov_up_deg=fov_up if up is None else up,
             fov_down_deg=fov_down if down is None else down,
             channels=channels,
-            max_range=options.get("max_range") or DEFAULT_MAX_RANGE,
+            max_range=max_range_option(options),
         )
         mean, std = options.get("range_mean"), options.get("range_std")
         if mean is not None or std is not None:

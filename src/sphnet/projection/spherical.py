@@ -54,6 +54,7 @@ from sphnet.projection.base import (
     SharedDecode,
     check_labels,
     check_max_range,
+    max_range_option,
     register_projection,
 )
 
@@ -612,7 +613,7 @@ class SphericalProjection(SharedDecode):
             int(spec.bandwidth or 0),
             RangeNormalization(default.mean if mean is None else mean, default.std if std is None else std),
             options.get("max_label_range", DEFAULT_MAX_LABEL_RANGE),
-            options.get("max_range") or DEFAULT_MAX_RANGE,
+            max_range_option(options),
             options.get("channels"),
         )
         projection.check_input_spec(spec)
