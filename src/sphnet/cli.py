@@ -15,7 +15,9 @@ import argparse
 import io
 import math
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
@@ -825,6 +827,15 @@ def _silence_stdout() -> None:
         pass
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, a scheduler, torchrun stopping the other ranks) as an interruption: what cleans up
+    after Ctrl-C (temporary files, folder locks) runs for it too."""
+
+
+def _raise_terminated(_signum: int, _frame: object) -> None:
+    raise _Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
@@ -833,6 +844,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     _text_output()
     args = build_parser().parse_args(argv)
     torch.set_num_threads(args.threads or default_threads())
+    in_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers live there
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
         code = int(args.func(args))
         sys.stdout.flush()  # here, where a closed pipe is caught, rather than at the interpreter's exit
@@ -840,6 +853,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SphnetError as err:
         print(f"sphnet {args.command}: error: {err}", file=sys.stderr)
         return 2
+    except _Terminated:
+        print(f"sphnet {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"sphnet {args.command}: interrupted", file=sys.stderr)
         return 130
@@ -850,6 +866,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{err.filename}: " if err.filename is not None else ""
         print(f"sphnet {args.command}: error: {where}{err.strerror or err}", file=sys.stderr)
         return 1
+    finally:
+        if in_main_thread:  # None: a handler installed outside Python, which we cannot put back
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 if __name__ == "__main__":

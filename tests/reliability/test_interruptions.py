@@ -200,6 +200,31 @@ def test_segment_interrupted_at_a_scan_leaves_it_without_outputs_and_cleans_up(
     assert _names(out) == [".sphnet", *(f"00000{i}.{e}" for i in (0, 1) for e in ("label", "ply", "png"))]
 
 
+def test_segment_terminated_by_sigterm_says_so_in_one_line_and_keeps_finished_scans(
+    scans: Path, tmp_path: Path, tiny_checkpoint, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    import sphnet.inference._files as files_module
+
+    real_png = files_module.save_prediction_png
+    drawn = []
+
+    def png_then_sigterm(path: Path, *args: object, **kwargs: object) -> None:
+        drawn.append(path)
+        if len(drawn) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)  # as kill or a scheduler would, mid-scan
+        real_png(path, *args, **kwargs)
+
+    monkeypatch.setattr(files_module, "save_prediction_png", png_then_sigterm)
+    before = signal.getsignal(signal.SIGTERM)
+    out = tmp_path / "out"
+    argv = ["segment", str(scans), "--model", str(tiny_checkpoint()), "--out", str(out), "--quiet"]
+    assert main(argv) == 128 + signal.SIGTERM
+    err = capsys.readouterr().err
+    assert err == "sphnet segment: terminated\n"
+    assert _names(out) == [".sphnet", "000000.label", "000000.ply", "000000.png"]
+    assert signal.getsignal(signal.SIGTERM) is before  # main() puts the caller's handler back
+
+
 _KILL_BETWEEN_RENAMES = """
 import os, signal, sys
 from pathlib import Path
