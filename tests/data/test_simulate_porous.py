@@ -105,3 +105,18 @@ def test_ray_uniform_is_uniform_and_leaf_incidence_is_uniform_in_cos():
     # intensity = rho (0.5 + 0.5 |cos|) with |cos| uniform: mean 0.75 rho, spread over [0.5, 1] rho
     assert np.mean(scan.intensity[leaf]) == pytest.approx(0.75 * 0.5, rel=0.05)
     assert scan.intensity[leaf].min() < 0.27 and scan.intensity[leaf].max() > 0.48
+
+
+def test_foliage_free_path_is_log_uniform_within_its_bounds_from_one_draw():
+    from sphnet.data.simulate.objects import foliage_free_path
+
+    rng, twin = np.random.default_rng(3), np.random.default_rng(3)
+    paths = np.array([foliage_free_path(rng, 0.1, 0.8) for _ in range(20_000)])
+    twin.uniform(size=20_000)
+    assert rng.uniform() == twin.uniform()  # one uniform per draw: a scene's later draws keep their order
+    assert paths.min() >= 0.1 and paths.max() <= 0.8
+    # log-uniform: ln(path) is uniform on [ln 0.1, ln 0.8]; each third of it holds a third of the draws
+    edges = np.exp(np.linspace(math.log(0.1), math.log(0.8), 4))
+    thirds = np.histogram(paths, bins=edges)[0] / paths.size
+    np.testing.assert_allclose(thirds, 1 / 3, atol=0.015)
+    assert abs(np.median(paths) - math.sqrt(0.1 * 0.8)) < 0.01  # the geometric mean of the bounds

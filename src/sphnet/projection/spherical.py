@@ -27,7 +27,7 @@ index), which also breaks ties by index. Cost O(N + (2b)^2), no sorting.
 Optional depth-spread channel (``channels=("range", "spread")``): grid channel 2 holds s / (s + 1 m) with
 s = max r - min r over the cell's points within the maximum range, 0 in empty cells. The closest point alone
 hides what separates porous vegetation from a wall or a fence: foliage returns scatter in depth along a ray
-(a median spread of 1.6 m in the simulated HDL-64E vegetation cells at bandwidth 128, 0.9 m in the real
+(a median spread of 0.8 m in the simulated HDL-64E vegetation cells at bandwidth 128, 0.9 m in the real
 SemanticKITTI frames), solid surfaces' returns do not (0.2 / 0.3 m). The squashing uses + and / only, so this
 channel too is the same on every device. A point's own value of the channel (``Encoded.point_input``) is its
 depth behind its cell's winner, d / (d + 1 m).

@@ -10,7 +10,13 @@ Vegetation is porous (:class:`~sphnet.data.simulate.primitives.PorousKind`): cro
 grass are volumes in which a ray is hit at an exponential free path, so their returns scatter in depth and
 some rays pass through gaps, as with real foliage. Free paths: ``1 / (G LAD)`` with ``G = 0.5`` (random
 leaf angles) and leaf area densities of about 1-4 m^2/m^3 in tree crowns, 3-8 in clipped hedges and dense
-shrubs, and more in grass (see :class:`~sphnet.data.simulate.primitives.PorousKind`).
+shrubs, and more in grass (see :class:`~sphnet.data.simulate.primitives.PorousKind`). A lidar beam is not
+a ray: its footprint (a few cm at 10-20 m for 2-3 mrad of divergence) returns as soon as the leaves in it
+reflect enough light, so its effective free path is shorter than the leaf area alone gives, by a factor
+that depends on leaf size, beam and detector. The foliage templates therefore draw their free paths
+log-uniformly (:func:`foliage_free_path`) from ranges that reach down to dense foliage (0.08-0.15 m), which
+brings the median depth spread of the simulated HDL-64E cells of raw class vegetation at bandwidth 128 from
+1.7 m to 0.7 m, the real SemanticKITTI frames' (docs/models/sphnet_hr128_spread_sim2.md).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ __all__ = [
     "car",
     "cyclist",
     "fence",
+    "foliage_free_path",
     "grass",
     "hedge",
     "person",
@@ -162,15 +169,21 @@ def _foliage(rng: np.random.Generator) -> Surface:
     return Surface(Label.VEGETATION, 0, rng.uniform(0.4, 0.7))
 
 
+def foliage_free_path(rng: np.random.Generator, shortest: float, longest: float) -> float:
+    """A free path in metres drawn log-uniformly from [shortest, longest]: exp(U(ln shortest, ln longest)),
+    one uniform draw (module docstring)."""
+    return math.exp(rng.uniform(math.log(shortest), math.log(longest)))
+
+
 def tree(b: SceneBuilder, rng: np.random.Generator, x: float, y: float, big: float = 1.0) -> None:
     """Trunk cylinder and an irregular porous crown: a main ellipsoid and 1 to 3 smaller ones around its
-    rim (free path 0.5-1.2 m); ``big`` scales every size."""
+    rim (free path 0.15-1.2 m); ``big`` scales every size."""
     z0 = b.z(x, y)
     trunk_h, trunk_r = rng.uniform(1.5, 3.0) * big, rng.uniform(0.08, 0.25) * big
     crown_r, crown_h = rng.uniform(1.8, 3.5) * big, rng.uniform(1.5, 3.0) * big
     bark = Surface(Label.TRUNK, 0, rng.uniform(0.3, 0.5))
     b.cylinder(x=x, y=y, z0=z0 - 0.2, z1=z0 + trunk_h + 0.5 * crown_h, radius=trunk_r, surface=bark)
-    leaves, free_path = _foliage(rng), rng.uniform(0.5, 1.2)
+    leaves, free_path = _foliage(rng), foliage_free_path(rng, 0.15, 1.2)
     cz = z0 + trunk_h + crown_h * 0.6  # the crown reaches 0.4 crown_h below the trunk's top
     crown_y = crown_r * rng.uniform(0.85, 1.15)
     b.porous_ellipsoid(
@@ -185,8 +198,8 @@ def tree(b: SceneBuilder, rng: np.random.Generator, x: float, y: float, big: flo
 
 
 def bush(b: SceneBuilder, rng: np.random.Generator, x: float, y: float, big: float = 1.0) -> None:
-    """One to three porous ellipsoids partly in the ground (free path 0.25-0.6 m)."""
-    leaves, free_path = _foliage(rng), rng.uniform(0.25, 0.6)
+    """One to three porous ellipsoids partly in the ground (free path 0.1-0.6 m)."""
+    leaves, free_path = _foliage(rng), foliage_free_path(rng, 0.1, 0.6)
     for k in range(int(rng.integers(1, 4))):
         r = rng.uniform(0.4, 1.4) * big
         ax, az = r * rng.uniform(0.8, 1.6), r * rng.uniform(0.6, 1.0)
@@ -206,9 +219,9 @@ def hedge(
 ) -> None:
     """A clipped hedge or shrub strip ``length`` long centred at the pose along its heading, standing
     ``lift`` metres above the ground (on a kerb, say): porous slab sections of 3 to 8 m, one depth and
-    height per hedge drawn from the ranges (+-0.15 m height per section), free path 0.2-0.45 m."""
+    height per hedge drawn from the ranges (+-0.15 m height per section), free path 0.08-0.45 m."""
     deep, high = rng.uniform(*depth), rng.uniform(*height)
-    leaves, free_path = _foliage(rng), rng.uniform(0.2, 0.45)
+    leaves, free_path = _foliage(rng), foliage_free_path(rng, 0.08, 0.45)
     n = max(1, math.ceil(length / rng.uniform(3.0, 8.0)))
     for k in range(n):
         mid = (k + 0.5) / n * length - length / 2

@@ -153,13 +153,16 @@ def woods(b: SceneBuilder, rng: np.random.Generator, trail: Trail) -> None:
 
 
 def undergrowth(b: SceneBuilder, rng: np.random.Generator, trail: Trail) -> None:
-    """4 to 10 thickets of shrubs (porous layers 3 to 15 m across, 0.5 to 1.8 m tall) within 50 m."""
+    """4 to 10 thickets of shrubs within 50 m: porous layers 3 to 15 m across, 0.5 to 1.8 m tall, free path
+    0.1-0.8 m."""
     for _ in range(int(rng.integers(4, 11))):
         x, y = spot(rng, trail.heading, 6.0, 50.0)
         size = Size(rng.uniform(3.0, 15.0), rng.uniform(3.0, 15.0), rng.uniform(0.5, 1.8))
         leaves = Surface(Label.VEGETATION, 0, rng.uniform(0.4, 0.7))
         pose = Pose(x, y, rng.uniform(-math.pi, math.pi))
-        b.porous_slab(pose=pose, size=size, free_path=rng.uniform(0.3, 0.8), surface=leaves, sink=0.1)
+        b.porous_slab(
+            pose=pose, size=size, free_path=objects.foliage_free_path(rng, 0.1, 0.8), surface=leaves, sink=0.1
+        )
 
 
 def sheds(b: SceneBuilder, rng: np.random.Generator, trail: Trail) -> None:
