@@ -41,12 +41,12 @@ pictures: install
 # thread each): simulated training data of fixed sensors on straight and random mounts and of random sensors
 # on random mounts (urban and off-road), validation data of seen, unseen and tilted sensors, training, the
 # inference-only export into the package, its evaluation tables and its robustness report
-# (docs/models/sphnet_hr128_spread_sim.md; `python -m benchmarks.robustness` sets it beside the other
+# (docs/models/sphnet_hr128_spread_sim2.md; `python -m benchmarks.robustness` sets it beside the other
 # models). The tilted HDL-64E scans show the scenes of the straight HDL-64E validation scans (same seed), so
 # that their ratio measures the mount alone.
 SPHNET := $(VENV)/bin/sphnet
 SIM := $(SPHNET) simulate --quiet --threads 1
-BUNDLED := src/sphnet/weights/sphnet_hr128_spread_sim.pt
+BUNDLED := src/sphnet/weights/sphnet_hr128_spread_sim2.pt
 # One target per data folder (phony: always simulated afresh), so that `make -j7 bundled-data` writes them
 # side by side (benchmarks/device_session.sh does, on the device machine).
 BUNDLED_DATA := data/sim-train data/sim-mount data/sim-random data/sim-offroad data/sim-val data/sim-unseen \
@@ -71,8 +71,8 @@ bundled-model: bundled-data
 	OMP_NUM_THREADS=1 $(VENV)/bin/torchrun --nproc_per_node=2 -m sphnet.cli train configs/bundled.yaml --quiet
 	$(SPHNET) export runs/bundled/best.pt $(BUNDLED)
 	$(SPHNET) evaluate --model $(BUNDLED) data/sim-val data/sim-unseen data/sim-tilted \
-		--dataset simulated --out docs/models/sphnet_hr128_spread_sim --quiet
-	$(SPHNET) robustness --model $(BUNDLED) data/sim-val --out docs/robustness/sphnet_hr128_spread_sim/sim \
+		--dataset simulated --out docs/models/sphnet_hr128_spread_sim2 --quiet
+	$(SPHNET) robustness --model $(BUNDLED) data/sim-val --out docs/robustness/sphnet_hr128_spread_sim2/sim \
 		--threads 1 --quiet
 
 # The paper's four studies at the cpu preset (docs/results/README.md; about 70 minutes on 2 CPU cores): two

@@ -70,6 +70,13 @@ MODELS: tuple[tuple[str, str, str], ...] = (
         "the third bundled model: the same architecture, data and recipe, its cells also reading their depth "
         "spread (`configs/bundled.yaml`)",
     ),
+    (
+        "sphnet_hr128_spread_sim2",
+        "sphnet_hr128_spread_sim2",
+        "the fourth bundled model: the third's recipe on the simulator with denser foliage; its simulated "
+        "report is on the `data/sim-val` of that simulator (the same scenes, denser crowns, bushes and "
+        "hedges), the rows above on the earlier one's",
+    ),
 )
 
 #: How each model's reports were written (MODEL: a checkpoint or bundled model name; REAL: real scans).
@@ -119,8 +126,15 @@ Reading:
   full-scan figure under crops (though more in absolute terms than the second model), loses more under fog
   and snow (spurious returns inside a cell raise its spread) and stays as little rotation-invariant as the
   second; on the real frames it is level with the second model.
+- The fourth bundled model is the third's recipe on denser simulated foliage, whose depth spread matches
+  the real frames' vegetation. Its simulated rows are on the denser scenes, so they compare with the rows
+  above in ratios rather than levels. On the real frames, the same scans for every model, its level rises;
+  range noise still raises it a little at a few centimetres but no longer at a decimetre, where the third
+  model gained most: its foliage now scatters in depth about as the real frames' does. On simulated scans
+  it loses more than the third model under a decimetre of range noise, fog and snow, which add scatter
+  that now crosses the smaller margin between foliage and solid surfaces.
 """
-COLOURS = ("tab:red", "tab:orange", "tab:green", "tab:olive", "tab:blue", "tab:purple")
+COLOURS = ("tab:red", "tab:orange", "tab:green", "tab:olive", "tab:blue", "tab:purple", "tab:brown")
 SIM_SWEEPS = ("rotation", "crop", "tilt", "beams", "noise", "dropout", "fog", "snow", "crosstalk")
 REAL_SWEEPS = ("rotation", "crop", "beams", "noise", "dropout")
 

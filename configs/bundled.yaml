@@ -1,8 +1,9 @@
-# The bundled model (src/sphnet/weights/sphnet_hr128_spread_sim.pt): the high-resolution SphNet (input
+# The bundled model (src/sphnet/weights/sphnet_hr128_spread_sim2.pt): the high-resolution SphNet (input
 # bandwidth 128, a point head) reading range, occupancy and each cell's depth spread, trained on simulated
 # scans of fixed sensors on straight and randomised mounts, and of randomised sensors on randomised mounts
-# in urban and off-road scenes, with view, beam and weather augmentations. The previous bundled model,
-# sphnet_hr128_sim, is this recipe without the spread channel. `make bundled-model` makes the data and runs
+# in urban and off-road scenes, with view, beam and weather augmentations. The previous bundled models:
+# sphnet_hr128_spread_sim is this recipe on the simulator's earlier, sparser foliage, sphnet_hr128_sim the
+# same without the spread channel. `make bundled-model` makes the data and runs
 # it with two processes on the CPU:
 #   torchrun --nproc_per_node=2 -m sphnet.cli train configs/bundled.yaml --threads 1
 model:

@@ -16,9 +16,10 @@ __all__ = ["DEFAULT_WEIGHTS", "available_weights", "bundled_weights_path"]
 
 #: Name (file stem) of the bundled model: the high-resolution SphNet (``sphnet_hr128``) reading range,
 #: occupancy and depth spread, trained on simulated scans of fixed and randomised sensors, mounts and scenes
-#: (docs/models/sphnet_hr128_spread_sim.md). The earlier bundled models, ``sphnet_hr128_sim`` (the same
-#: without the spread channel) and ``sphnet_small_sim``, stay loadable by name (docs/models/).
-DEFAULT_WEIGHTS = "sphnet_hr128_spread_sim"
+#: (docs/models/sphnet_hr128_spread_sim2.md). The earlier bundled models, ``sphnet_hr128_spread_sim`` (the
+#: same recipe on the simulator's earlier, sparser foliage), ``sphnet_hr128_sim`` (without the spread
+#: channel) and ``sphnet_small_sim``, stay loadable by name (docs/models/).
+DEFAULT_WEIGHTS = "sphnet_hr128_spread_sim2"
 
 
 def _folder() -> Path:
