@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -173,21 +174,34 @@ def scans(simulated_dataset, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
-def test_segment_interrupted_at_a_scan_leaves_it_without_outputs_and_cleans_up(
-    scans: Path, tmp_path: Path, tiny_checkpoint, monkeypatch: pytest.MonkeyPatch, capsys
-) -> None:
+def _stop_at_second_png(monkeypatch: pytest.MonkeyPatch, stop: Callable[[], None]) -> Callable[..., None]:
+    """Make ``sphnet segment`` call ``stop`` when it draws the second scan's .png (its .label and .ply are
+    written then); returns the real drawing function, to put back."""
     import sphnet.inference._files as files_module
 
     real_png = files_module.save_prediction_png
     drawn = []
 
-    def png_then_sigint(path: Path, *args: object, **kwargs: object) -> None:
+    def png_then_stop(path: Path, *args: object, **kwargs: object) -> None:
         drawn.append(path)
         if len(drawn) == 2:
-            raise KeyboardInterrupt  # the second scan's .label and .ply are written, its .png is not
+            stop()
         real_png(path, *args, **kwargs)
 
-    monkeypatch.setattr(files_module, "save_prediction_png", png_then_sigint)
+    monkeypatch.setattr(files_module, "save_prediction_png", png_then_stop)
+    return real_png
+
+
+def _sigint() -> None:
+    raise KeyboardInterrupt
+
+
+def test_segment_interrupted_at_a_scan_leaves_it_without_outputs_and_cleans_up(
+    scans: Path, tmp_path: Path, tiny_checkpoint, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    import sphnet.inference._files as files_module
+
+    real_png = _stop_at_second_png(monkeypatch, _sigint)
     out = tmp_path / "out"
     argv = ["segment", str(scans), "--model", str(tiny_checkpoint()), "--out", str(out), "--quiet"]
     assert main(argv) == 130
@@ -203,18 +217,7 @@ def test_segment_interrupted_at_a_scan_leaves_it_without_outputs_and_cleans_up(
 def test_segment_terminated_by_sigterm_says_so_in_one_line_and_keeps_finished_scans(
     scans: Path, tmp_path: Path, tiny_checkpoint, monkeypatch: pytest.MonkeyPatch, capsys
 ) -> None:
-    import sphnet.inference._files as files_module
-
-    real_png = files_module.save_prediction_png
-    drawn = []
-
-    def png_then_sigterm(path: Path, *args: object, **kwargs: object) -> None:
-        drawn.append(path)
-        if len(drawn) == 2:
-            os.kill(os.getpid(), signal.SIGTERM)  # as kill or a scheduler would, mid-scan
-        real_png(path, *args, **kwargs)
-
-    monkeypatch.setattr(files_module, "save_prediction_png", png_then_sigterm)
+    _stop_at_second_png(monkeypatch, lambda: os.kill(os.getpid(), signal.SIGTERM))  # as kill would, mid-scan
     before = signal.getsignal(signal.SIGTERM)
     out = tmp_path / "out"
     argv = ["segment", str(scans), "--model", str(tiny_checkpoint()), "--out", str(out), "--quiet"]
