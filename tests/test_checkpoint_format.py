@@ -184,3 +184,14 @@ def test_export_keeps_what_inference_needs_and_drops_the_training_state(tmp_path
         torch.equal(a, b)
         for a, b in zip(rebuilt.state_dict().values(), model.state_dict().values(), strict=True)
     )
+
+
+def test_a_model_argument_names_a_file_or_a_bundled_model(tmp_path: Path, monkeypatch) -> None:
+    from sphnet.weights import DEFAULT_WEIGHTS, bundled_weights_path, resolve_weights
+
+    assert resolve_weights(None) == bundled_weights_path(DEFAULT_WEIGHTS)
+    assert resolve_weights("sphnet_small_sim") == bundled_weights_path("sphnet_small_sim")
+    assert resolve_weights(tmp_path / "run" / "best.pt") == tmp_path / "run" / "best.pt"  # not checked here
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sphnet_small_sim").write_bytes(b"")  # a file of that name here is the file
+    assert resolve_weights("sphnet_small_sim") == Path("sphnet_small_sim")

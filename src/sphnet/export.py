@@ -65,6 +65,7 @@ from sphnet.checkpoint import export_weights, load_checkpoint, model_from_checkp
 from sphnet.errors import ConfigError, OptionalDependencyError, OutputError
 from sphnet.nn import PointQueries, real_arithmetic
 from sphnet.projection import Projection
+from sphnet.weights import resolve_weights
 
 __all__ = [
     "CHECK_TOLERANCE",
@@ -366,15 +367,6 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _resolve(checkpoint: str | os.PathLike[str]) -> str | os.PathLike[str]:
-    """A bundled model's name (``sphnet_small_sim``) becomes its path; anything else stays."""
-    from sphnet.weights import available_weights, bundled_weights_path
-
-    if not os.path.exists(checkpoint) and str(checkpoint) in available_weights():
-        return bundled_weights_path(str(checkpoint))
-    return checkpoint
-
-
 def _refuse_the_source(source: str | os.PathLike[str], path: Path | None) -> None:
     """Refuse to write ``path`` when it is the checkpoint file being exported (it would be overwritten)."""
     if path is not None and path.exists() and os.path.exists(source) and os.path.samefile(source, path):
@@ -405,7 +397,7 @@ def export_model(
     if format not in EXPORT_FORMATS:
         raise ConfigError(f"export format: expected one of {', '.join(EXPORT_FORMATS)}, got {format!r}")
     target = check_output_file(out)
-    source = _resolve(checkpoint)
+    source = resolve_weights(checkpoint)
     meta_path = None if format == "checkpoint" else check_output_file(metadata_path(target))
     for path in (target, meta_path):
         _refuse_the_source(source, path)

@@ -131,12 +131,9 @@ class Segmenter:
                 cannot be rebuilt from its weights, or a taxonomy that does not fit the model.
             ConfigError: an unusable device.
         """
-        from sphnet.weights import available_weights, bundled_weights_path
+        from sphnet.weights import resolve_weights
 
-        if path is None:
-            path = bundled_weights_path()
-        elif not os.path.exists(path) and str(path) in available_weights():
-            path = bundled_weights_path(str(path))  # a bundled model by name, e.g. sphnet_small_sim
+        path = resolve_weights(path)  # None: the bundled model; a bundled name, e.g. sphnet_small_sim
         dev = select_device(device)
         ckpt = load_checkpoint(path, map_location="cpu")
         model, projection = model_from_checkpoint(ckpt)  # checks the taxonomy and that the weights fit

@@ -55,6 +55,10 @@ class ModelConfig:
     kwargs: dict[str, Any] = field(
         default_factory=dict
     )  # preset overrides (num_classes is set from the taxonomy: 6 for sphnet5, 20 for semantickitti19)
+    # weights to start from (a fine-tune): a checkpoint's path or a bundled model's name; tensors the
+    # checkpoint lacks (layers the kwargs add) keep their initialisation, all others must fit; its range
+    # normalisation is used unless projection.range_mean / range_std are set. null: a fresh initialisation
+    init: str | None = None
 
 
 @dataclass

@@ -266,6 +266,7 @@ class Run:
     loader: DataLoader
     amp: bool
     amp_note: str
+    init_note: str | None = None  # where model.init's weights came from and which tensors were new
 
 
 @dataclass
@@ -300,12 +301,16 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
     sensors = tuple(dict.fromkeys(name for dataset in train_sets for name in dataset.sensors()))
 
     model_name, model_kwargs, model, projection = _model_and_projection(config, taxonomy, sensors, checkpoint)
+    init_note = None
     if checkpoint is not None:
         _check_resumable(checkpoint, model_name, config, taxonomy)
         training = checkpoint["training"] or {}
         statistics = Statistics(training["class_counts"], training.get("class_weights"))
     else:
-        statistics = _statistics(config, train_sets, projection, dist.is_main)
+        start = None
+        if config.model.init is not None:
+            start, init_note = _initial_weights(config.model.init, model_name, model, projection)
+        statistics = _statistics(config, train_sets, projection, dist.is_main, start)
         if statistics.normalization is not None:
             projection = projection.with_range_normalization(statistics.normalization)
 
@@ -367,6 +372,7 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
         loader=loader,
         amp=amp,
         amp_note=amp_note,
+        init_note=init_note,
     )
 
 
@@ -404,6 +410,52 @@ def _model_and_projection(
         projection = kind.from_options(options, model.input_spec, profiles)
     projection.check_input_spec(model.input_spec)
     return entry.name, kwargs, model, projection
+
+
+def _initial_weights(
+    init: str, model_name: str, model: torch.nn.Module, projection: Projection
+) -> tuple[RangeNormalization | None, str]:
+    """Load the weights of ``init`` (a checkpoint path or bundled model name) into ``model`` for a fine-tune.
+
+    Tensors the checkpoint lacks keep their initialisation (layers the config's kwargs add, such as
+    zero-gamma residuals); a tensor only the checkpoint has, one of another shape, another model or another
+    projection (kind, bandwidth, channels) is a ConfigError naming ``model.init``. Returns the checkpoint's
+    range normalisation and the start-up line.
+    """
+    from sphnet.weights import resolve_weights
+
+    path = resolve_weights(init)
+    ckpt = load_checkpoint(path)
+    key = f"config key 'model.init' ({path})"
+    theirs = ckpt["model"]["name"]
+    if theirs != model_name:
+        raise ConfigError(f"{key}: holds a {theirs} model, the config trains {model_name}")
+    ours, given = projection.to_dict(), projection_from_dict(ckpt["projection"]).to_dict()
+    for field_name in sorted(set(ours) | set(given)):
+        if field_name in ("normalization", "max_range", "max_label_range"):
+            continue  # how inputs are scaled and labelled: a fine-tune may change these
+        if ours.get(field_name) != given.get(field_name):
+            raise ConfigError(
+                f"{key}: its weights read projection.{field_name} = {given.get(field_name)!r}, the config "
+                f"gives {ours.get(field_name)!r}; set the config's to the checkpoint's"
+            )
+    own, state = model.state_dict(), ckpt["state_dict"]
+    unexpected = [k for k in state if k not in own]
+    shapes = [k for k in state if k in own and tuple(state[k].shape) != tuple(own[k].shape)]
+    if unexpected or shapes:
+        k = (unexpected or shapes)[0]
+        what = "has no place in" if unexpected else f"is {list(state[k].shape)}, not {list(own[k].shape)}, in"
+        raise ConfigError(
+            f"{key}: {len(unexpected) + len(shapes)} tensor(s) do not fit, e.g. {k} {what} the model "
+            f"{model_name} {ckpt['model'].get('kwargs', {})!r} (another preset, kwargs or taxonomy?)"
+        )
+    model.load_state_dict(state, strict=False)
+    new = [k for k in own if k not in state]
+    prefixes = sorted({k.split(".")[0] for k in new})
+    added = f"{len(new)} new tensors ({', '.join(prefixes)}) initialised fresh" if new else "every tensor"
+    norm = ckpt["projection"].get("normalization")
+    start = RangeNormalization(norm["mean"], norm["std"]) if norm else None
+    return start, f"weights of {path}; {added}"
 
 
 def _check_resumable(
@@ -481,10 +533,15 @@ def _check_fixed_on_resume(checkpoint: dict[str, Any], config: TrainConfig) -> N
 
 
 def _statistics(
-    config: TrainConfig, datasets: list[LidarDataset], projection: Projection, show: bool
+    config: TrainConfig,
+    datasets: list[LidarDataset],
+    projection: Projection,
+    show: bool,
+    start: RangeNormalization | None = None,
 ) -> Statistics:
     """Labelled-cell counts and class weights, and the range normalisation unless the config fixes both
-    ``projection.range_mean`` and ``range_std``, from the scans of epoch 0."""
+    ``projection.range_mean`` and ``range_std``, from the scans of epoch 0; a fine-tune keeps the
+    normalisation ``start`` of the weights it starts from where the config leaves it open."""
     from sphnet._progress import Progress
 
     indices = epoch_subset([len(d) for d in datasets], config.data.scans_per_epoch, config.seed, 0)
@@ -507,7 +564,7 @@ def _statistics(
     p = config.projection
     if p.range_mean is None or p.range_std is None:
         try:
-            measured = RangeNormalization.from_moments(total, total_sq, cells)
+            measured = start or RangeNormalization.from_moments(total, total_sq, cells)
         except ValueError as err:
             raise ConfigError(f"training data: {err}; set projection.range_mean and range_std") from None
         normalization = RangeNormalization(
@@ -781,6 +838,8 @@ class Trainer:
         )
         for note in self._notes:
             self.print(f"  resume: {note}")
+        if run.init_note is not None:
+            self.print(f"  init: {run.init_note}")
         self.print(
             f"  device {run.device}, processes {run.dist.world_size}, "
             f"AMP {'on' if run.amp else 'off'}{run.amp_note}, "

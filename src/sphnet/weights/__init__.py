@@ -7,12 +7,13 @@ found with :mod:`importlib.resources`, so they work from an installed wheel as f
 
 from __future__ import annotations
 
+import os
 from importlib import resources
 from pathlib import Path
 
 from sphnet.errors import CheckpointError
 
-__all__ = ["DEFAULT_WEIGHTS", "available_weights", "bundled_weights_path"]
+__all__ = ["DEFAULT_WEIGHTS", "available_weights", "bundled_weights_path", "resolve_weights"]
 
 #: Name (file stem) of the bundled model: the high-resolution SphNet (``sphnet_hr128``) reading range,
 #: occupancy and depth spread, trained on simulated scans of fixed and randomised sensors, mounts and scenes
@@ -46,3 +47,13 @@ def bundled_weights_path(name: str = DEFAULT_WEIGHTS) -> Path:
             "pass a checkpoint explicitly with --model CKPT (Python: Segmenter.from_checkpoint(path))"
         )
     return path
+
+
+def resolve_weights(path: str | os.PathLike[str] | None) -> Path:
+    """The file a model argument names: ``None`` the bundled model, a name of :func:`available_weights`
+    (that is not also a file here) that bundled model, anything else the path itself."""
+    if path is None:
+        return bundled_weights_path()
+    if not os.path.exists(path) and str(path) in available_weights():
+        return bundled_weights_path(str(path))
+    return Path(path)
