@@ -71,7 +71,8 @@ def test_a_fine_tune_starts_from_the_weights_and_normalisation_of_its_checkpoint
             {"model.name": "sphnet_tiny"},
             r"model\.init.*holds a sphnet_hr_tiny model, the config trains sphnet_tiny$",
         ),
-        ({"taxonomy": "semantickitti19"}, r"model\.init.*classifier\.weight is \[6, .* not \[20, "),
+        ({"taxonomy": "semantickitti19"}, r"model\.init.*predicts the classes \['ignore', 'vehicle'.*19"),
+        ({"model.kwargs.decoder": "[16, 16]"}, r"model\.init.*decoder\.0\.0\.conv\.weight is \[.* not \["),
         ({"projection.channels": "[range, spread]"}, r"model\.init.*projection\.channels"),
     ],
 )

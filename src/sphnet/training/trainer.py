@@ -70,7 +70,7 @@ from sphnet._io import (
     folder_lock,
     recover_folder,
 )
-from sphnet.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from sphnet.checkpoint import load_checkpoint, load_weights, save_checkpoint, taxonomy_from_checkpoint
 from sphnet.data.datasets import DATASETS, LidarDataset, open_dataset
 from sphnet.data.taxonomy import Taxonomy, load_taxonomy, unmapped_raw_ids
 from sphnet.errors import (
@@ -309,7 +309,7 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
     else:
         start = None
         if config.model.init is not None:
-            start, init_note = _initial_weights(config.model.init, model_name, model, projection)
+            start, init_note = _initial_weights(config.model.init, model_name, model, projection, taxonomy)
         statistics = _statistics(config, train_sets, projection, dist.is_main, start)
         if statistics.normalization is not None:
             projection = projection.with_range_normalization(statistics.normalization)
@@ -413,14 +413,14 @@ def _model_and_projection(
 
 
 def _initial_weights(
-    init: str, model_name: str, model: torch.nn.Module, projection: Projection
+    init: str, model_name: str, model: torch.nn.Module, projection: Projection, taxonomy: Taxonomy
 ) -> tuple[RangeNormalization | None, str]:
     """Load the weights of ``init`` (a checkpoint path or bundled model name) into ``model`` for a fine-tune.
 
     Tensors the checkpoint lacks keep their initialisation (layers the config's kwargs add, such as
-    zero-gamma residuals); a tensor only the checkpoint has, one of another shape, another model or another
-    projection (kind, bandwidth, channels) is a ConfigError naming ``model.init``. Returns the checkpoint's
-    range normalisation and the start-up line.
+    ``context`` layers); another model, taxonomy (class names) or projection (kind, bandwidth, channels), a
+    tensor only the checkpoint has or one of another shape is a ConfigError naming ``model.init``. Returns
+    the checkpoint's range normalisation and the start-up line.
     """
     from sphnet.weights import resolve_weights
 
@@ -430,6 +430,12 @@ def _initial_weights(
     theirs = ckpt["model"]["name"]
     if theirs != model_name:
         raise ConfigError(f"{key}: holds a {theirs} model, the config trains {model_name}")
+    classes = list(taxonomy_from_checkpoint(ckpt).class_names)
+    if classes != list(taxonomy.class_names):
+        raise ConfigError(
+            f"{key}: its model predicts the classes {classes}, the config's taxonomy '{taxonomy.name}' has "
+            f"{list(taxonomy.class_names)}"
+        )
     ours, given = projection.to_dict(), projection_from_dict(ckpt["projection"]).to_dict()
     for field_name in sorted(set(ours) | set(given)):
         if field_name in ("normalization", "max_range", "max_label_range"):
@@ -447,7 +453,7 @@ def _initial_weights(
         what = "has no place in" if unexpected else f"is {list(state[k].shape)}, not {list(own[k].shape)}, in"
         raise ConfigError(
             f"{key}: {len(unexpected) + len(shapes)} tensor(s) do not fit, e.g. {k} {what} the model "
-            f"{model_name} {ckpt['model'].get('kwargs', {})!r} (another preset, kwargs or taxonomy?)"
+            f"{model_name} {ckpt['model'].get('kwargs', {})!r} (another preset or kwargs?)"
         )
     model.load_state_dict(state, strict=False)
     new = [k for k in own if k not in state]
