@@ -96,8 +96,15 @@ def test_spread_projection_round_trips_sizes_the_network_and_old_dicts_keep_two_
 
 
 @pytest.mark.parametrize(
-    "channels", [["spread"], ["range", "intensity"], ["range", "spread", "spread"], "range"]
+    "channels",
+    [
+        ["spread"],
+        ["range", "intensity"],
+        ["range", "spread", "spread"],
+        ["range", "height", "spread"],  # the order of SPHERE_CHANNELS
+        "range",
+    ],
 )
 def test_unknown_sphere_channels_are_a_config_error_naming_the_choices(channels: object) -> None:
-    with pytest.raises(ConfigError, match=r"\['range', 'spread'\]"):
+    with pytest.raises(ConfigError, match=r"\['range', 'spread', 'height'\]"):
         SphericalProjection(4, channels=channels)  # type: ignore[arg-type]

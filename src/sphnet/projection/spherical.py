@@ -31,6 +31,15 @@ hides what separates porous vegetation from a wall or a fence: foliage returns s
 SemanticKITTI frames), solid surfaces' returns do not (0.2 / 0.3 m). The squashing uses + and / only, so this
 channel too is the same on every device. A point's own value of the channel (``Encoded.point_input``) is its
 depth behind its cell's winner, d / (d + 1 m).
+
+Optional height channel (``channels=("range", "height")``, after ``spread`` when both): the winner's height
+z in the sensor frame, squashed to z / (|z| + 2 m), 0 in empty cells; a point's own value is its own
+squashed z. Range alone leaves a network no way to tell how high above the ground an object stands or
+reaches: its layers are convolutions along beta as along alpha, and the SO(3) core does not know which way
+is up. Real uprights differ there (a standing person ends at 1.5-1.9 m, a trunk runs into its crown, a pole
+goes on to 3-9 m). z is unchanged by rotations about the sensor's z axis, so every z-roll equivariant layer
+stays so; on a tilted mount it tilts with the sensor. What it did in the bundled recipe:
+docs/models/sphnet_hr128_spread_sim2.md (known limits).
 """
 
 from __future__ import annotations
@@ -73,11 +82,14 @@ _INDEX_BITS = 31  # low bits of the per-cell key hold the point index, so N < 2^
 _INDEX_MASK = (1 << _INDEX_BITS) - 1
 _EMPTY_KEY = torch.iinfo(torch.int64).max
 
-SPHERE_CHANNELS = ("range", "spread")
-"""Channel names of the sphere's input: ``range`` (the closest point's range, followed by the occupancy
-channel) is always there, ``spread`` (the cell's depth spread, module docstring) is optional."""
+SPHERE_CHANNELS = ("range", "spread", "height")
+"""Channel names of the sphere's input, in their order: ``range`` (the closest point's range, followed by the
+occupancy channel) is always there, ``spread`` (the cell's depth spread) and ``height`` (its winner's
+height in the sensor frame) are optional (module docstring)."""
 SPREAD_SCALE_M = 1.0
 """Metres of depth at which the squashed spread s / (s + scale) reaches 1/2."""
+HEIGHT_SCALE_M = 2.0
+"""Metres of height at which the squashed height z / (|z| + scale) reaches 1/2."""
 
 
 @dataclass(frozen=True)
@@ -86,7 +98,8 @@ class SphericalSample:
 
     Attributes:
         bandwidth: b.
-        grid: `[C, 2b, 2b]` float32 (normalised range, occupancy[, squashed depth spread]) over (beta, alpha).
+        grid: `[C, 2b, 2b]` float32 (normalised range, occupancy[, squashed depth spread][, squashed
+            height]) over (beta, alpha).
         cell_index: `[N]` int64 flat cell of every point, beta_idx * 2b + alpha_idx.
         cell_winner: `[(2b)^2]` int64 index of the point that won each cell, -1 if empty.
         won_cell: `[N]` bool, the point won its cell.
@@ -97,6 +110,8 @@ class SphericalSample:
         cell_range: `[2b, 2b]` float32 range of each cell's winner in metres, 0 if empty.
         cell_labels: `[2b, 2b]` int64 labels of the winners (0 if empty or beyond the label range), or None.
         point_labels: `[N]` int64 labels of every point (0 beyond the label range), or None.
+        point_height: `[N]` float32 squashed height of every point (0 beyond the maximum range), or None
+            without the height channel.
     """
 
     bandwidth: int
@@ -110,6 +125,7 @@ class SphericalSample:
     cell_range: torch.Tensor
     cell_labels: torch.Tensor | None
     point_labels: torch.Tensor | None = None
+    point_height: torch.Tensor | None = None
 
     @property
     def num_points(self) -> int:
@@ -145,15 +161,17 @@ def _check_max_label_range(max_label_range: float | None) -> float | None:
 
 
 def _check_sphere_channels(channels: object) -> tuple[str, ...]:
-    """The channel names as a tuple: ``range`` first, then optionally ``spread`` (:data:`SPHERE_CHANNELS`);
-    None: ``range`` alone."""
+    """The channel names as a tuple: ``range`` first, then optionally ``spread`` and ``height`` in the order
+    of :data:`SPHERE_CHANNELS`; None: ``range`` alone."""
     if channels is None:
         return SPHERE_CHANNELS[:1]
     names = tuple(channels) if isinstance(channels, list | tuple) else None
-    if names not in (("range",), SPHERE_CHANNELS):
+    allowed = [("range", *rest) for rest in ((), ("spread",), ("height",), ("spread", "height"))]
+    if names not in allowed:
         raise ConfigError(
-            "sphere channels (config key 'projection.channels'): expected ['range'] (range and occupancy) "
-            f"or ['range', 'spread'] (and the depth spread), got {channels!r}"
+            "sphere channels (config key 'projection.channels'): expected 'range' (range and occupancy), "
+            "then optionally 'spread' (depth spread) and 'height' (height in the sensor frame) in this "
+            f"order, e.g. ['range', 'spread', 'height'], got {channels!r}"
         )
     return names
 
@@ -349,8 +367,10 @@ def _assemble(
     normalization: RangeNormalization,
     max_label_range: float | None,
     spread: bool = False,
+    z: torch.Tensor | None = None,
 ) -> SphericalSample:
-    """Grid, cell ranges and labels of one cloud from its cells, ranges and winners."""
+    """Grid, cell ranges and labels of one cloud from its cells, ranges and winners (``z``: the points'
+    heights, for the height channel)."""
     n_cells = (2 * b) ** 2
     device = cell.device
     # Work on the occupied cells only: at most min(N, (2b)^2) of them.
@@ -358,7 +378,7 @@ def _assemble(
     winners = winner.index_select(0, occupied)  # [M] point indices
     winner_range = r.index_select(0, winners)  # [M]
     cell_range = torch.zeros(n_cells, device=device).index_copy_(0, occupied, winner_range)
-    grid = torch.zeros((3 if spread else 2, n_cells), device=device)
+    grid = torch.zeros((2 + spread + (z is not None), n_cells), device=device)
     grid[0].index_copy_(0, occupied, normalization.apply(winner_range))
     grid[1].index_fill_(0, occupied, 1.0)
     if spread:  # ranges of eligible points are positive, so 0 is a neutral start of the maximum
@@ -366,6 +386,10 @@ def _assemble(
             0, cell, torch.where(in_range, r, 0.0), reduce="amax", include_self=True
         )
         grid[2].index_copy_(0, occupied, _squash_depth(far.index_select(0, occupied) - winner_range))
+    point_height = None
+    if z is not None:
+        point_height = torch.where(in_range, z / (z.abs() + HEIGHT_SCALE_M), 0.0)
+        grid[-1].index_copy_(0, occupied, point_height.index_select(0, winners))
     won = torch.zeros(cell.numel(), dtype=torch.bool, device=device).index_fill_(0, winners, True)
     cell_labels = None
     if labels is not None:
@@ -386,6 +410,7 @@ def _assemble(
         cell_range=cell_range.reshape(2 * b, 2 * b),
         cell_labels=cell_labels,
         point_labels=labels,
+        point_height=point_height,
     )
 
 
@@ -403,12 +428,14 @@ def points_to_grid(
     max_label_range: float | None = DEFAULT_MAX_LABEL_RANGE,
     max_range: float = DEFAULT_MAX_RANGE,
     spread: bool = False,
+    height: bool = False,
 ) -> SphericalSample:
     """Bin a cloud onto the SOFT grid of bandwidth b; the closest point wins each cell (module docstring).
 
     grid[0, j, k] = (r_w - mean) / std and grid[1, j, k] = 1 for the winner w of cell (j, k), both 0 if empty,
     where r_w = min over points p in cell (j, k) of |p|; with ``spread``, grid[2, j, k] = s / (s + 1 m) with
-    s = max over the cell's points p within ``max_range`` of |p|, minus r_w.
+    s = max over the cell's points p within ``max_range`` of |p|, minus r_w; with ``height``, the last channel
+    holds z_w / (|z_w| + 2 m), the winner's squashed height.
 
     Args:
         points: `[N, 3]` (x, y, z) in metres, numpy or torch (torch keeps its device).
@@ -419,9 +446,10 @@ def points_to_grid(
         max_range: points farther than this (metres) are no measurements: they win no cell and their
             range is clamped to it (one 1e5 m return must not change a spectral network's whole input).
         spread: add the depth-spread channel grid[2].
+        height: add the height channel (the last).
 
     Returns:
-        :class:`SphericalSample` (grid `[2 or 3, 2b, 2b]`, cell_index `[N]`, cell_winner `[(2b)^2]`, ...).
+        :class:`SphericalSample` (grid `[2 to 4, 2b, 2b]`, cell_index `[N]`, cell_winner `[(2b)^2]`, ...).
 
     Raises:
         InputArrayError: wrong shape or dtype, empty cloud, points at the origin or NaN.
@@ -437,7 +465,8 @@ def points_to_grid(
     in_range = r <= max_range
     winner = _closest_per_cell(cell, r, (2 * b) ** 2, in_range)
     r = r.clamp_max(max_range)
-    return _assemble(b, cell, r, uv, winner, in_range, lab, normalization, max_label_range, spread)
+    z = pts[:, 2] if height else None
+    return _assemble(b, cell, r, uv, winner, in_range, lab, normalization, max_label_range, spread, z)
 
 
 def grid_directions(bandwidth: int) -> torch.Tensor:
@@ -454,8 +483,8 @@ class SphericalProjection(SharedDecode):
     """The sphere: clouds on the SOFT grid of bandwidth b with a fixed range normalisation and label range.
 
     ``encode(points, labels)`` bins the cloud (:func:`points_to_grid`) into an :class:`Encoded` with input
-    `[C, 2b, 2b]` (normalised range, occupancy, and with ``channels=("range", "spread")`` the squashed depth
-    spread: C = 3); ``decode`` (:class:`SharedDecode`) gives every point its
+    `[C, 2b, 2b]` (normalised range, occupancy, and as ``channels`` name them the squashed depth spread and
+    the squashed height: C = 2 to 4); ``decode`` (:class:`SharedDecode`) gives every point its
     cell's class, and with kNN re-labels the points that lost their cell to a closer one.
     """
 
@@ -488,8 +517,13 @@ class SphericalProjection(SharedDecode):
         return "spread" in self.channels
 
     @property
+    def height(self) -> bool:
+        """The input holds the height channel."""
+        return "height" in self.channels
+
+    @property
     def in_channels(self) -> int:
-        """2 (normalised range, occupancy), 3 with the depth spread."""
+        """2 (normalised range, occupancy), plus one each for the depth spread and the height."""
         return 1 + len(self.channels)
 
     @property
@@ -523,12 +557,15 @@ class SphericalProjection(SharedDecode):
             max_label_range=self.max_label_range,
             max_range=self.max_range,
             spread=self.spread,
+            height=self.height,
         )
         r = sample.point_range
         own = [self.normalization.apply(r), torch.ones_like(r)]
         if self.spread:  # a point's own spread: its depth behind its cell's winner (0 beyond the range)
             behind = r - sample.cell_range.reshape(-1).index_select(0, sample.cell_index)
             own.append(_squash_depth(torch.where(sample.point_in_range, behind, 0.0)))
+        if sample.point_height is not None:
+            own.append(sample.point_height)
         return Encoded(
             input=sample.grid,
             target=sample.cell_labels,
@@ -591,7 +628,7 @@ class SphericalProjection(SharedDecode):
 
     @classmethod
     def channels_for(cls, options: Mapping[str, Any]) -> int:
-        """2, or 3 when ``options["channels"]`` names ``spread``."""
+        """2, plus one each when ``options["channels"]`` names ``spread`` or ``height``."""
         return 1 + len(_check_sphere_channels(options.get("channels")))
 
     @classmethod
