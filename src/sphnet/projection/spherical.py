@@ -44,6 +44,7 @@ docs/models/sphnet_hr128_spread_sim2.md (known limits).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -166,7 +167,8 @@ def _check_sphere_channels(channels: object) -> tuple[str, ...]:
     if channels is None:
         return SPHERE_CHANNELS[:1]
     names = tuple(channels) if isinstance(channels, list | tuple) else None
-    allowed = [("range", *rest) for rest in ((), ("spread",), ("height",), ("spread", "height"))]
+    optional = SPHERE_CHANNELS[1:]
+    allowed = [("range", *c) for k in range(len(optional) + 1) for c in itertools.combinations(optional, k)]
     if names not in allowed:
         raise ConfigError(
             "sphere channels (config key 'projection.channels'): expected 'range' (range and occupancy), "

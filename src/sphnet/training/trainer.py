@@ -460,7 +460,7 @@ def _initial_weights(
     prefixes = sorted({k.split(".")[0] for k in new})
     added = f"{len(new)} new tensors ({', '.join(prefixes)}) initialised fresh" if new else "every tensor"
     norm = ckpt["projection"].get("normalization")
-    start = RangeNormalization(norm["mean"], norm["std"]) if norm else None
+    start = RangeNormalization.from_dict(norm) if norm else None
     return start, f"weights of {path}; {added}"
 
 
