@@ -74,6 +74,8 @@ def test_unknown_yaml_key_names_the_closest_valid_one(tmp_path: Path) -> None:
         ("amp=maybe", "expected bool"),
         ("optimizer.name=adam", "did you mean 'adamw'"),
         ("epochs=0", "expected an integer >= 1"),
+        ("loss.focal_gamma=-1", "'loss.focal_gamma': expected a number >= 0"),
+        ("loss.lovasz_weight=-0.5", "'loss.lovasz_weight': expected a number >= 0"),
         ("optimizer.lr", "expected KEY=VALUE"),
     ],
 )

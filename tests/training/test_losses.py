@@ -401,3 +401,52 @@ def test_segmentation_loss_on_cuda_matches_cpu():
     cuda_total, _ = loss_fn.to("cuda")(logits.cuda(), target.cuda())
     assert cuda_total.device.type == "cuda"
     assert float(cuda_total) == pytest.approx(float(cpu_total), abs=1e-5)
+
+
+# --------------------------------------------------------------------------------------------------
+# focal cross-entropy
+
+
+def test_focal_cross_entropy_matches_hand_computed_value_and_gamma_zero_is_plain():
+    logits = torch.tensor([[[[0.0, 1.0, 5.0]], [[1.0, 0.0, 5.0]], [[2.0, 0.0, 5.0]]]], dtype=torch.float64)
+    target = torch.tensor([[[1, 2, 0]]])
+    weights = torch.tensor([0.0, 2.0, 0.5], dtype=torch.float64)
+    p0 = math.e / (1 + math.e + math.e**2)  # cell 0, logits (0, 1, 2), class 1
+    p1 = 1.0 / (math.e + 2.0)  # cell 1, logits (1, 0, 0), class 2
+    gamma = 2.0
+    expected = (2.0 * (1 - p0) ** gamma * -math.log(p0) + 0.5 * (1 - p1) ** gamma * -math.log(p1)) / 2.5
+    got = weighted_cross_entropy(logits, target, weights, focal_gamma=gamma)
+    assert float(got) == pytest.approx(expected, abs=1e-12)
+    plain = weighted_cross_entropy(logits, target, weights)
+    assert float(weighted_cross_entropy(logits, target, weights, focal_gamma=0.0)) == float(plain)
+
+
+def test_focal_cross_entropy_gradient_matches_finite_differences():
+    gen = torch.Generator().manual_seed(8)
+    logits = torch.randn(1, 4, 3, 3, generator=gen, dtype=torch.float64, requires_grad=True)
+    target = torch.randint(0, 4, (1, 3, 3), generator=gen)
+    weights = torch.tensor([0.0, 1.0, 2.0, 0.5], dtype=torch.float64)
+    assert torch.autograd.gradcheck(
+        lambda z: weighted_cross_entropy(z, target, weights, focal_gamma=1.5), (logits,), atol=1e-8
+    )
+
+
+def test_focal_cross_entropy_leaves_confident_cells_out():
+    # class 1 at p = 0.99 counts (0.01)^2 = 1e-4 of its cross-entropy, at p = 0.5 a quarter
+    logits = torch.tensor(
+        [[[[-60.0, -60.0]], [[math.log(99.0), 0.0]], [[0.0, 0.0]]]], dtype=torch.float64
+    )  # [batch, class (ignore, 1, 2), 1, 2]
+    target = torch.tensor([[[1, 1]]])
+    per_cell = torch.tensor([-math.log(0.99) * 1e-4, -math.log(0.5) * 0.25], dtype=torch.float64)
+    got = weighted_cross_entropy(logits, target, focal_gamma=2)
+    assert float(got) == pytest.approx(float(per_cell.mean()), rel=1e-9)
+
+
+def test_focal_gamma_must_be_a_finite_number_at_least_zero():
+    logits, target = torch.randn(1, 3, 2, 2), torch.ones(1, 2, 2, dtype=torch.int64)
+    for bad in (-1.0, math.nan, math.inf, True, "2"):
+        with pytest.raises(ConfigError, match="focal_gamma"):
+            weighted_cross_entropy(logits, target, focal_gamma=bad)
+        with pytest.raises(ConfigError, match="focal_gamma"):
+            SegmentationLoss(focal_gamma=bad)
+    assert SegmentationLoss(focal_gamma=2).focal_gamma == 2.0

@@ -209,6 +209,7 @@ class LossConfig:
 
     class_weights: Literal["inverse", "inverse_sqrt", "log", "none"] = "inverse"  # from labelled-cell counts
     lovasz_weight: float = 1.0  # total = CE + lovasz_weight * Lovasz
+    focal_gamma: float = 0.0  # > 0: the CE weighs each cell by (1 - p)^gamma, p its class's probability
     point_weight: float = 1.0  # a point head's loss (the same CE + Lovasz on its points) counts this much
 
 
@@ -286,10 +287,11 @@ class TrainConfig:
             raise ConfigError(
                 f"config key 'loss.point_weight': expected a number >= 0, got {self.loss.point_weight}"
             )
-        if self.loss.lovasz_weight < 0:
-            raise ConfigError(
-                f"config key 'loss.lovasz_weight': expected a number >= 0, got {self.loss.lovasz_weight}"
-            )
+        for key in ("lovasz_weight", "focal_gamma"):
+            if getattr(self.loss, key) < 0:
+                raise ConfigError(
+                    f"config key 'loss.{key}': expected a number >= 0, got {getattr(self.loss, key)}"
+                )
         self._validate_optimizer()
         if self.skip_nonfinite_steps < 0:
             raise ConfigError(

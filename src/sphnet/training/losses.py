@@ -199,11 +199,14 @@ def weighted_cross_entropy(
     target: torch.Tensor,
     weights: torch.Tensor | Sequence[float] | None = None,
     ignore_index: int = 0,
+    focal_gamma: float = 0.0,
 ) -> torch.Tensor:
     """Class-weighted cross-entropy, a weighted mean over the labelled cells of the batch.
 
-    ``L = sum_i w_{y_i} * (-log softmax(z_i)_{y_i}) / sum_i w_{y_i}`` over cells i with ``y_i != ignore``
-    (the same reduction as ``torch.nn.functional.cross_entropy(weight=w, ignore_index=...)``). When no cell
+    ``L = sum_i w_{y_i} * (1 - p_i)^gamma * (-log p_i) / sum_i w_{y_i}``, p_i = softmax(z_i)_{y_i}, over cells
+    i with ``y_i != ignore``; gamma = 0 (the default) is the reduction of ``torch.nn.functional.cross_entropy(
+    weight=w, ignore_index=...)``, gamma > 0 the focal loss (Lin et al., "Focal loss for dense object
+    detection", ICCV 2017), which leaves the cells the network already gets right out of the sum. When no cell
     is labelled, or all labelled cells have weight 0, the loss is 0 (``logits.sum() * 0``) instead of NaN.
 
     Args:
@@ -211,6 +214,7 @@ def weighted_cross_entropy(
         target: `[batch, H, W]` integer class ids.
         weights: `[class]` per-class weights (None: 1 for every class).
         ignore_index: target id to skip.
+        focal_gamma: gamma >= 0.
 
     Returns:
         scalar loss (float32; float64 for float64 input).
@@ -218,6 +222,7 @@ def weighted_cross_entropy(
     target = _check_pair(logits, target, "logits")
     num_classes = logits.shape[1]
     _check_target_range(target, num_classes, ignore_index)
+    focal_gamma = _check_focal_gamma(focal_gamma)
     log_p = F.log_softmax(_compute_dtype(logits), dim=1)
     if weights is None:
         w = torch.ones(num_classes, dtype=log_p.dtype, device=logits.device)
@@ -230,11 +235,18 @@ def weighted_cross_entropy(
     # -log p of the target class per cell, [batch, H, W]
     nll = -log_p.gather(1, safe_target.unsqueeze(1)).squeeze(1)
     cell_w = w[safe_target] * valid.to(log_p.dtype)
-    numerator = (cell_w * nll).sum()
+    focal = (-torch.expm1(-nll)).pow(focal_gamma) if focal_gamma else 1.0  # (1 - p)^gamma, exact near p = 1
+    numerator = (cell_w * focal * nll).sum()
     denominator = cell_w.sum()
     # no host sync: a zero denominator selects the graph-connected zero
     zero = log_p.sum() * 0.0
     return torch.where(denominator > 0, numerator / denominator.clamp_min(1e-30), zero)
+
+
+def _check_focal_gamma(value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+        raise ConfigError(f"focal_gamma: expected a finite number >= 0, got {value!r}")
+    return float(value)
 
 
 def lovasz_grad(gt_sorted: torch.Tensor) -> torch.Tensor:
@@ -331,6 +343,8 @@ def lovasz_softmax(
 class SegmentationLoss(nn.Module):
     """SphNet's loss: ``L = WCE(logits, y; w) + lovasz_weight * LovaszSoftmax(softmax(logits), y)``.
 
+    With ``focal_gamma`` > 0 the cross-entropy is the focal one (:func:`weighted_cross_entropy`).
+
     Both terms skip cells whose target is ``ignore_index``; Lovász uses the classes present in the batch.
 
     Args:
@@ -338,6 +352,7 @@ class SegmentationLoss(nn.Module):
         lovasz_weight: factor of the Lovász term (paper: 1).
         ce_weight: factor of the cross-entropy term (paper: 1).
         ignore_index: the ignored target id.
+        focal_gamma: the cross-entropy's focal exponent (paper: 0, plain cross-entropy).
 
     ``forward(logits [batch, class, H, W], target [batch, H, W]) -> (total, {"cross_entropy": ..., "lovasz":
     ...})``; the parts are detached scalars for logging, ``total`` carries the gradient.
@@ -351,6 +366,7 @@ class SegmentationLoss(nn.Module):
         lovasz_weight: float = 1.0,
         ce_weight: float = 1.0,
         ignore_index: int = 0,
+        focal_gamma: float = 0.0,
     ) -> None:
         super().__init__()
         for name, value in (("lovasz_weight", lovasz_weight), ("ce_weight", ce_weight)):
@@ -366,11 +382,14 @@ class SegmentationLoss(nn.Module):
         self.lovasz_weight = float(lovasz_weight)
         self.ce_weight = float(ce_weight)
         self.ignore_index = int(ignore_index)
+        self.focal_gamma = _check_focal_gamma(focal_gamma)
 
     def forward(
         self, logits: torch.Tensor, target: torch.Tensor
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        ce = weighted_cross_entropy(logits, target, self.weights, ignore_index=self.ignore_index)
+        ce = weighted_cross_entropy(
+            logits, target, self.weights, ignore_index=self.ignore_index, focal_gamma=self.focal_gamma
+        )
         if self.lovasz_weight > 0:
             lov = lovasz_softmax(
                 torch.softmax(_compute_dtype(logits), dim=1),
@@ -385,4 +404,5 @@ class SegmentationLoss(nn.Module):
 
     def extra_repr(self) -> str:
         w = None if self.weights is None else [round(float(x), 4) for x in self.weights]
-        return f"weights={w}, ce_weight={self.ce_weight}, lovasz_weight={self.lovasz_weight}"
+        focal = f", focal_gamma={self.focal_gamma:g}" if self.focal_gamma else ""
+        return f"weights={w}, ce_weight={self.ce_weight}, lovasz_weight={self.lovasz_weight}{focal}"

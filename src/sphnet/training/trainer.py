@@ -329,6 +329,7 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
     loss_fn = SegmentationLoss(
         None if weights is None else torch.tensor(weights, dtype=torch.float32),
         lovasz_weight=config.loss.lovasz_weight,
+        focal_gamma=config.loss.focal_gamma,
     ).to(device)
     optimizer = _optimizer(config, model)
     sampler = EpochSubsetSampler(
@@ -883,8 +884,10 @@ class Trainer:
             if stats.class_weights is None
             else ", ".join(f"{n} {w:.3g}" for n, w in zip(names, stats.class_weights[1:], strict=True))
         )
+        focal = f", focal gamma {cfg.loss.focal_gamma:g}" if cfg.loss.focal_gamma else ""
         self.print(
-            f"  class weights ({cfg.loss.class_weights}): {weights}; lovasz weight {cfg.loss.lovasz_weight:g}"
+            f"  class weights ({cfg.loss.class_weights}): {weights}; lovasz weight "
+            f"{cfg.loss.lovasz_weight:g}{focal}"
         )
         cache = cfg.data.cache_dir
         self.print(
