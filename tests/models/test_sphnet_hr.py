@@ -28,14 +28,28 @@ def test_presets_are_registered_for_the_sphere_with_a_point_head() -> None:
         create_model("sphnet_hr_tiny", bandwith=8)
 
 
-# the grid variant also with residual dilated context layers (a dilation of 8 pads a 16-row grid by 8)
-VARIANTS = [{"s2_layer": "grid"}, {"s2_layer": "zonal"}, {"s2_layer": "grid", "context": (2, 8)}]
+# the grid variant also with residual dilated context layers (a dilation of 8 pads a 16-row grid by 8) and
+# with a grid U-Net of two levels (bandwidths 4 and 2)
+VARIANTS = [
+    {"s2_layer": "grid"},
+    {"s2_layer": "zonal"},
+    {"s2_layer": "grid", "context": (2, 8)},
+    {"s2_layer": "grid", "levels": (4, 6)},
+]
+
+
+def _model(variant: dict) -> torch.nn.Module:
+    """The tiny preset, a levels branch's last gamma set to 1 (it starts at 0, which hides the branch)."""
+    model = create_model("sphnet_hr_tiny", **variant)
+    if model.levels_out is not None:
+        torch.nn.init.ones_(model.levels_out[1].weight)
+    return model
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_forward_shapes_and_every_parameter_gets_a_gradient(variant: dict) -> None:
     torch.manual_seed(0)
-    model = create_model("sphnet_hr_tiny", **variant)
+    model = _model(variant)
     x = torch.randn(2, 2, 16, 16)
     assert model(x).shape == (2, 6, 16, 16)
     q = _queries(40, 16)
@@ -52,7 +66,7 @@ def test_forward_shapes_and_every_parameter_gets_a_gradient(variant: dict) -> No
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_the_whole_model_is_exactly_equivariant_to_column_rolls(variant: dict) -> None:
     torch.manual_seed(1)
-    model = create_model("sphnet_hr_tiny", **variant).double().eval()
+    model = _model(variant).double().eval()
     x = torch.randn(1, 2, 16, 16, dtype=torch.float64)
     cells = alpha_roll_cells(8, *model.config.grid_bandwidths)  # a roll every grid of the model can make
     error = equivariance_error(model, x, lambda t: s2_roll_alpha(t, cells))
@@ -64,6 +78,30 @@ def test_the_whole_model_is_exactly_equivariant_to_column_rolls(variant: dict) -
         before = model(x, q)[1]
         after = model(s2_roll_alpha(x, cells), rolled)[1]
     assert torch.allclose(before, after, atol=1e-9)
+
+
+def test_levels_add_parameters_only_when_asked_and_halve_the_grid_per_level() -> None:
+    plain = create_model("sphnet_hr_tiny").state_dict()
+    assert not [k for k in plain if k.startswith(("down", "up"))]  # checkpoints without levels still load
+    model = create_model("sphnet_hr_tiny", levels=[4, 6])
+    assert model.config.levels == (4, 6) and model.config.grid_bandwidths[:3] == (8, 4, 2)
+    seen: list[tuple[int, ...]] = []
+    hooks = [level.register_forward_hook(lambda m, i, o: seen.append(tuple(o.shape))) for level in model.down]
+    model(torch.randn(1, 2, 16, 16))
+    for hook in hooks:
+        hook.remove()
+    assert seen == [(1, 4, 8, 8), (1, 6, 4, 4)]
+    x = torch.randn(1, 2, 16, 16)
+    without = create_model("sphnet_hr_tiny")
+    without.load_state_dict(model.state_dict(), strict=False)
+    with torch.no_grad():  # the branch's last gamma starts at 0: a fresh branch leaves the model unchanged
+        assert torch.equal(model.eval()(x), without.eval()(x))
+    with pytest.raises(ConfigError, match="levels layers are grid layers"):
+        create_model("sphnet_hr_tiny", s2_layer="zonal", levels=(4,))
+    with pytest.raises(ConfigError, match="divisible by 16"):
+        create_model("sphnet_hr_tiny", levels=(4, 4, 4, 4))
+    with pytest.raises(ConfigError, match=r"levels\[1\]"):
+        create_model("sphnet_hr_tiny", levels=(4, 0))
 
 
 def test_zonal_variant_is_close_to_equivariant_under_an_arbitrary_rotation() -> None:

@@ -8,6 +8,9 @@ S2 -> S2 layers run, and does the rotation-equivariant SO(3) work at a low bandw
     input [C_in, 2B, 2B]
       -> stem: S2 layers at B (S2GridConv or S2ZonalConv, each -> BatchNorm -> PReLU)       -> s [C_s, 2B, 2B]
       -> context (optional): residual dilated grid layers at B, s + PReLU(BN(conv_d(s)))   -> s [C_s, 2B, 2B]
+      -> levels (optional): a residual grid U-Net below B, s + up(U(s)): 2 x 2 mean -> two grid layers at
+         B/2 -> ... at B/2^L, back up by 2 x 2 repetition, joined with each finer level by one grid layer,
+         one more to C_s at B/2                                                            -> s [C_s, 2B, 2B]
       -> core: a SphNet (S2Conv B -> b_1, SO(3) U-Net at b_1 > ... > b_N, spectral zero-padding of its
          last layer back to B: exact spectral pooling and unpooling)                       -> c [C_c, 2B, 2B]
       -> decoder: concat(c, s) -> S2 layers at B                                           -> d [C_d, 2B, 2B]
@@ -17,11 +20,17 @@ S2 -> S2 layers run, and does the rotation-equivariant SO(3) work at a low bandw
 (cell logits, point logits `[M, K]`). The core is exactly SO(3)-equivariant up to its pointwise
 nonlinearities, as SphNet; zonal stem/decoder layers commute with every rotation, grid layers with z-rotations
 by whole grid steps only (their equivariance error is measured in benchmarks/highres.py). Every layer, the
-head included, is exactly equivariant to rolls of the columns.
+head included, is exactly equivariant to rolls of the columns (with levels, to rolls by multiples of 2^L
+columns, whole steps of the coarsest level).
 
 The context layers widen what a cell at B sees without leaving B (Yu & Koltun, ICLR 2016): the stem and the
 decoder alone span 9 x 9 cells (13 deg at B = 128), less than a standing person at 8 m, while the core
 works at b_1 = 16, where a person is smaller than a cell. Dilations (2, 4, 8) add 28 cells.
+
+The levels fill the same gap with features rather than sparse taps (Ronneberger et al., "U-Net", MICCAI
+2015): each level halves both grid axes, so it sees twice as far at a quarter of the cost per layer. The
+2 x 2 mean is exact on the SOFT grid: rows 2j and 2j + 1 at B are centred, on average, on row j of the
+grid at B/2 (beta_j = pi (2j + 1) / (4B)), and columns 2k, 2k + 1 make column k.
 """
 
 from __future__ import annotations
@@ -59,6 +68,7 @@ class HighResConfig:
     rings: int = 3  # zonal layers: hat rings one grid row apart
     stem: tuple[int, ...] = (16, 16)  # widths of the stem's S2 layers at B
     context: tuple[int, ...] = ()  # dilations of residual grid layers of width stem[-1] after the stem
+    levels: tuple[int, ...] = ()  # widths of a grid U-Net's levels at B/2, B/4, ... (two layers each)
     # the SO(3) core (a SphNet): [e_1..e_N, d_1..d_{N-1}, out] widths, [be_1..be_N, bd_1..bd_N] bandwidths
     core_features: tuple[int, ...] = (24, 32, 48, 32, 24, 24)
     core_bandwidths: tuple[int, ...] = (16, 12, 8, 8, 12, 16)
@@ -75,6 +85,7 @@ class HighResConfig:
         for name in (
             "stem",
             "context",
+            "levels",
             "core_features",
             "core_bandwidths",
             "core_encoder_betas",
@@ -100,10 +111,17 @@ class HighResConfig:
                 "HighResConfig", **{f"{name}[{i}]": w for i, w in enumerate(getattr(self, name))}
             )
         check_positive_ints("HighResConfig", **{f"context[{i}]": d for i, d in enumerate(self.context)})
-        if self.context and self.s2_layer != "grid":
+        check_positive_ints("HighResConfig", **{f"levels[{i}]": w for i, w in enumerate(self.levels)})
+        for name in ("context", "levels"):
+            if getattr(self, name) and self.s2_layer != "grid":
+                raise ConfigError(
+                    f"HighResConfig: {name} layers are grid layers; they need s2_layer 'grid', "
+                    f"got {self.s2_layer!r}"
+                )
+        if self.input_bandwidth % 2 ** len(self.levels):
             raise ConfigError(
-                "HighResConfig: context layers are dilated grid layers; they need s2_layer 'grid', "
-                f"got {self.s2_layer!r}"
+                f"HighResConfig: {len(self.levels)} levels halve the input bandwidth {self.input_bandwidth} "
+                f"{len(self.levels)} times; it must be divisible by {2 ** len(self.levels)}"
             )
         if max(self.core_bandwidths) > self.input_bandwidth:
             raise ConfigError(
@@ -116,7 +134,8 @@ class HighResConfig:
     @property
     def grid_bandwidths(self) -> tuple[int, ...]:
         """Every bandwidth the network samples a grid at (a z-roll common to all of them is exact)."""
-        return tuple(dict.fromkeys((self.input_bandwidth, *self.core_bandwidths)))
+        levels = (self.input_bandwidth >> i for i in range(1, len(self.levels) + 1))
+        return tuple(dict.fromkeys((self.input_bandwidth, *levels, *self.core_bandwidths)))
 
     def core_config(self) -> SphNetConfig:
         """The SphNet of the core: from the stem's width at B to ``core_features[-1]`` at B."""
@@ -148,6 +167,16 @@ class HighResSphNet(nn.Module):
         self.stem = nn.Sequential(*(self._block(a, b) for a, b in itertools.pairwise(widths)))
         width = cfg.stem[-1]
         self.context = nn.ModuleList(self._block(width, width, dilation=d) for d in cfg.context)
+        coarser = (width, *cfg.levels)
+        self.down = nn.ModuleList(
+            nn.Sequential(nn.AvgPool2d(2), self._block(a, b), self._block(b, b))
+            for a, b in itertools.pairwise(coarser)
+        )
+        # up[i]: level i + 1 (0 = B/2) upsampled, concatenated with level i -> width levels[i]
+        self.up = nn.ModuleList(self._block(a + b, a) for a, b in itertools.pairwise(cfg.levels))
+        self.levels_out = self._block(cfg.levels[0], width) if cfg.levels else None
+        if self.levels_out is not None:  # zero gamma: the branch starts at 0, the model as without levels
+            nn.init.zeros_(self.levels_out[1].weight)
         self.core = SphNet(cfg.core_config())
         self.core_norm = nn.Sequential(nn.BatchNorm2d(cfg.core_features[-1]), nn.PReLU())
         widths = (cfg.core_features[-1] + cfg.stem[-1], *cfg.decoder)
@@ -187,8 +216,21 @@ class HighResSphNet(nn.Module):
         s = self.stem(x)
         for layer in self.context:
             s = s + layer(s)
+        if self.levels_out is not None:
+            s = s + _upsample(self.levels_out(self._levels(s)))
         c = self.core_norm(self.core(s))
         return self.decoder(torch.cat([c, s], dim=1))
+
+    def _levels(self, s: torch.Tensor) -> torch.Tensor:
+        """The grid U-Net below B: s `[batch, C_s, 2B, 2B]` -> `[batch, levels[0], B, B]` (at B/2)."""
+        skips = []
+        for level in self.down:
+            s = level(s)
+            skips.append(s)
+        u = skips.pop()
+        for block in reversed(self.up):
+            u = block(torch.cat([_upsample(u), skips.pop()], dim=1))
+        return u
 
     def forward(
         self, x: torch.Tensor, points: PointQueries | None = None
@@ -206,8 +248,13 @@ class HighResSphNet(nn.Module):
         cfg = self.config
         return (
             f"B={cfg.input_bandwidth}, s2_layer={cfg.s2_layer}, stem={list(cfg.stem)}, "
-            f"context={list(cfg.context)}, decoder={list(cfg.decoder)}"
+            f"context={list(cfg.context)}, levels={list(cfg.levels)}, decoder={list(cfg.decoder)}"
         )
+
+
+def _upsample(x: torch.Tensor) -> torch.Tensor:
+    """`[..., 2b, 2b]` -> `[..., 4b, 4b]`: every cell repeated over the 2 x 2 cells it covers at 2b."""
+    return x.repeat_interleave(2, dim=-2).repeat_interleave(2, dim=-1)
 
 
 def _build(
