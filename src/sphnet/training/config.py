@@ -283,11 +283,7 @@ class TrainConfig:
             raise ConfigError(
                 f"config key 'data.point_samples': expected an integer >= 1, got {self.data.point_samples}"
             )
-        if self.loss.point_weight < 0:
-            raise ConfigError(
-                f"config key 'loss.point_weight': expected a number >= 0, got {self.loss.point_weight}"
-            )
-        for key in ("lovasz_weight", "focal_gamma"):
+        for key in ("point_weight", "lovasz_weight", "focal_gamma"):
             if getattr(self.loss, key) < 0:
                 raise ConfigError(
                     f"config key 'loss.{key}': expected a number >= 0, got {getattr(self.loss, key)}"
