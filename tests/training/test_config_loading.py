@@ -76,12 +76,23 @@ def test_unknown_yaml_key_names_the_closest_valid_one(tmp_path: Path) -> None:
         ("epochs=0", "expected an integer >= 1"),
         ("loss.focal_gamma=-1", "'loss.focal_gamma': expected a number >= 0"),
         ("loss.lovasz_weight=-0.5", "'loss.lovasz_weight': expected a number >= 0"),
+        ("loss.own_weight_classes=[trunk, trunk]", "'loss.own_weight_classes': expected distinct raw class"),
+        ("loss.own_weight_classes=[' ']", "'loss.own_weight_classes': expected distinct raw class"),
         ("optimizer.lr", "expected KEY=VALUE"),
     ],
 )
 def test_bad_values_raise_config_error_naming_the_key(override: str, expected: str) -> None:
     with pytest.raises(ConfigError, match=expected):
         load_config(None, ["data.train.0.root=/d", override])
+
+
+def test_raw_classes_weighed_apart_need_class_weights() -> None:
+    config = load_config(None, ["data.train.0.root=/d", "loss.own_weight_classes=[trunk, pole]"])
+    assert config.loss.own_weight_classes == ["trunk", "pole"]
+    with pytest.raises(ConfigError, match=r"own_weight_classes.*needs loss\.class_weights other than none"):
+        load_config(
+            None, ["data.train.0.root=/d", "loss.own_weight_classes=[trunk]", "loss.class_weights=none"]
+        )
 
 
 def test_bad_yaml_type_names_the_key(tmp_path: Path) -> None:

@@ -450,3 +450,66 @@ def test_focal_gamma_must_be_a_finite_number_at_least_zero():
         with pytest.raises(ConfigError, match="focal_gamma"):
             SegmentationLoss(focal_gamma=bad)
     assert SegmentationLoss(focal_gamma=2).focal_gamma == 2.0
+
+
+# --------------------------------------------------------------------------------------------------
+# weight classes: raw classes that score as their class but weigh by their own frequency
+
+
+def test_cross_entropy_with_weight_targets_matches_hand_computed_value():
+    # the hand-computed cells of test_weighted_cross_entropy_matches_hand_computed_value; cell 0 (class 1)
+    # now weighs as weight class 3 (weight 6), cell 1 as its own class 2 (weight 0.5)
+    logits = torch.tensor([[[[0.0, 1.0, 5.0]], [[1.0, 0.0, 5.0]], [[2.0, 0.0, 5.0]]]], dtype=torch.float64)
+    target = torch.tensor([[[1, 2, 0]]])
+    weight_target = torch.tensor([[[3, 2, 0]]])
+    weights = torch.tensor([0.0, 2.0, 0.5, 6.0], dtype=torch.float64)
+    nll0 = math.log(1 + math.e + math.e**2) - 1.0
+    nll1 = math.log(math.e + 2.0)
+    expected = (6.0 * nll0 + 0.5 * nll1) / (6.0 + 0.5)
+    got = weighted_cross_entropy(logits, target, weights, weight_target=weight_target)
+    assert float(got) == pytest.approx(expected, abs=1e-12)
+    # weight targets equal to the targets give the plain class-weighted loss
+    same = weighted_cross_entropy(logits, target, weights, weight_target=target)
+    assert float(same) == pytest.approx(float(weighted_cross_entropy(logits, target, weights[:3])), abs=1e-12)
+
+
+def test_segmentation_loss_scores_weight_classes_as_their_class_in_both_terms():
+    gen = torch.Generator().manual_seed(9)
+    logits = torch.randn(2, 4, 3, 5, generator=gen, dtype=torch.float64, requires_grad=True)
+    extended = torch.randint(0, 6, (2, 3, 5), generator=gen)  # 4 and 5: weight classes of classes 3 and 1
+    weights = torch.tensor([0.0, 1.0, 2.0, 0.5, 4.0, 3.0], dtype=torch.float64)
+    loss_fn = SegmentationLoss(weights, lovasz_weight=0.7, weight_classes=[3, 1])
+    total, parts = loss_fn(logits, extended)
+    folded = torch.tensor([0, 1, 2, 3, 3, 1])[extended]
+    per_cell_w = weights[extended]  # oracle: explicit per-cell weights
+    nll = -F.log_softmax(logits, dim=1).gather(1, folded[:, None])[:, 0]
+    labelled = folded > 0
+    ce = (per_cell_w * nll)[labelled].sum() / per_cell_w[labelled].sum()
+    lov = lovasz_softmax(torch.softmax(logits, dim=1), folded)
+    assert float(parts["cross_entropy"]) == pytest.approx(float(ce), abs=1e-12)
+    assert float(parts["lovasz"]) == pytest.approx(float(lov), abs=1e-12)
+    assert float(total) == pytest.approx(float(ce + 0.7 * lov), abs=1e-12)
+    assert torch.autograd.gradcheck(lambda z: loss_fn(z, extended)[0], (logits,), atol=1e-8)
+
+
+def test_weight_classes_need_matching_weights_targets_and_logits():
+    with pytest.raises(ConfigError, match="weight_classes"):
+        SegmentationLoss(None, weight_classes=[1])
+    with pytest.raises(ConfigError, match="weight_classes"):
+        SegmentationLoss([0.0, 1.0, 1.0, 2.0], weight_classes=[3])  # C = 3: class 3 does not exist
+    for bad in ([-1], [True], [1.5]):
+        with pytest.raises(ConfigError, match="weight_classes"):
+            SegmentationLoss([0.0, 1.0, 1.0, 2.0], weight_classes=bad)
+    loss_fn = SegmentationLoss([0.0, 1.0, 1.0, 2.0], weight_classes=[2])
+    with pytest.raises(InputArrayError, match="target"):
+        loss_fn(torch.randn(1, 3, 2, 2), torch.full((1, 2, 2), 4))
+    with pytest.raises(InputArrayError, match="class channels"):
+        loss_fn(torch.randn(1, 4, 2, 2), torch.ones(1, 2, 2, dtype=torch.int64))
+    with pytest.raises(InputArrayError, match="weights"):
+        weighted_cross_entropy(
+            torch.randn(1, 3, 2, 2),
+            torch.ones(1, 2, 2, dtype=torch.int64),
+            torch.ones(2),
+            weight_target=torch.ones(1, 2, 2, dtype=torch.int64),
+        )
+    assert "weight_classes=[2]" in repr(loss_fn)

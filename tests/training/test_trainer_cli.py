@@ -78,6 +78,36 @@ def test_train_writes_a_run_folder_and_resume_continues(
     assert load_checkpoint(out / "last.pt")["training"]["epoch"] == 2
 
 
+@pytest.mark.filterwarnings("ignore:class weights:UserWarning")
+def test_train_weighs_named_raw_classes_by_their_own_frequency(
+    tiny_config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    args = ["train", str(tiny_config), "--out", str(out), "--set", "loss.own_weight_classes=[trunk, pole]"]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    weights_line = next(line for line in printed.splitlines() if "class weights" in line)
+    assert "trunk (vegetation)" in weights_line and "pole (man-made)" in weights_line
+    training = load_checkpoint(out / "last.pt")["training"]
+    assert len(training["class_counts"]) == len(training["class_weights"]) == 6 + 2
+    assert main([*args[:3], str(out), "--resume", "--set", "epochs=2"]) == 2  # the weights were measured
+    assert "loss.own_weight_classes" in _error_line(capsys)
+    assert (
+        main(
+            [
+                "train",
+                str(tiny_config),
+                "--out",
+                str(tmp_path / "typo"),
+                "--set",
+                "loss.own_weight_classes=[trnk]",
+            ]
+        )
+        == 2
+    )
+    assert "no training label map names a raw class 'trnk'" in _error_line(capsys)
+
+
 def test_unknown_config_key_gives_one_line_and_exit_2(
     tiny_config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -9,8 +9,16 @@ import pytest
 import torch
 
 from sphnet.data.datasets import open_dataset
+from sphnet.errors import ConfigError
 from sphnet.projection import SphericalProjection
-from sphnet.training._data import EpochSubsetSampler, TrainingScans, collate_scans, epoch_subset
+from sphnet.training._data import (
+    EpochSubsetSampler,
+    ScanStatistics,
+    TrainingScans,
+    WeightClasses,
+    collate_scans,
+    epoch_subset,
+)
 from sphnet.training.config import AugmentationConfig
 
 SPHERE = SphericalProjection(8)
@@ -98,3 +106,46 @@ def test_sampler_pads_an_uneven_epoch_by_wrapping() -> None:
     assert len(shards[0]) == len(shards[1]) == 3  # 5 scans -> 6 entries, the first one repeated
     whole = epoch_subset([5], None, seed=0, epoch=0).tolist()
     assert sorted(shards[0] + shards[1]) == sorted([*whole, whole[0]])
+
+
+# SemanticKITTI raw ids of the simulator's labels (sphnet/data/label_maps/semantickitti.yaml)
+TRUNK, POLE = 71, 80
+
+
+def test_weight_classes_relabel_the_named_raw_classes_and_fold_back_to_their_class(sim) -> None:
+    weighed = WeightClasses.resolve(["trunk", "Pole"], [sim])
+    taxonomy = sim.taxonomy
+    assert weighed.classes == (taxonomy.class_id("vegetation"), taxonomy.class_id("man-made"))
+    assert weighed.total == taxonomy.num_classes + 2
+    sample = sim[0]
+    extended = weighed.labels(sample, 0)
+    raw = sample.scan.labels
+    c = taxonomy.num_classes
+    assert np.array_equal(extended == c, (raw == TRUNK) & (sample.labels > 0))
+    assert np.array_equal(extended == c + 1, (raw == POLE) & (sample.labels > 0))
+    assert (extended == c).any() and (extended == c + 1).any()
+    fold = np.array([*range(c), *weighed.classes])
+    assert np.array_equal(fold[extended], sample.labels)
+    assert WeightClasses.resolve([], [sim]) is None
+
+
+def test_training_scans_and_statistics_carry_weight_classes_that_fold_to_the_plain_targets(sim) -> None:
+    weighed = WeightClasses.resolve(["trunk", "pole"], [sim])
+    c = sim.taxonomy.num_classes
+    fold = torch.tensor([*range(c), *weighed.classes])
+    plain = TrainingScans([sim], SPHERE, seed=5, point_samples=300)[(0, 0)]
+    scan = TrainingScans([sim], SPHERE, seed=5, point_samples=300, weight_classes=weighed)[(0, 0)]
+    assert torch.equal(scan.input, plain.input) and torch.equal(fold[scan.target], plain.target)
+    assert torch.equal(fold[scan.point_target], plain.point_target) and bool((scan.point_target >= c).any())
+    indices = np.arange(len(sim))
+    counts = sum(ScanStatistics([sim], SPHERE, indices, weighed)[i][3] for i in indices)
+    plain_counts = sum(ScanStatistics([sim], SPHERE, indices)[i][3] for i in indices)
+    assert counts.shape == (c + 2,) and int(counts[c:].sum()) > 0
+    assert torch.equal(torch.zeros(c, dtype=counts.dtype).index_add_(0, fold, counts), plain_counts)
+
+
+def test_weight_classes_refuse_unknown_names_and_names_of_ignored_raw_classes(sim) -> None:
+    with pytest.raises(ConfigError, match=r"no training label map names a raw class 'trnk'.*trunk"):
+        WeightClasses.resolve(["trnk"], [sim])
+    with pytest.raises(ConfigError, match=r"'unlabeled'.*ignore"):
+        WeightClasses.resolve(["unlabeled"], [sim])

@@ -551,6 +551,12 @@ class LabelMap:
         """Sorted `[K]` int64 raw ids the map lists."""
         return np.array(sorted(self.table), dtype=np.int64)
 
+    def raw_ids_named(self, name: str) -> np.ndarray:
+        """Sorted `[k]` int64 raw ids whose raw class name (``names``) is ``name``, in any spelling of
+        class names (``Traffic_Sign`` = ``traffic-sign``); empty when none is."""
+        key = _key(name)
+        return np.array(sorted(r for r, n in self.raw_names.items() if _key(n) == key), dtype=np.int64)
+
     def map(self, raw: np.ndarray, *, where: str | None = None) -> np.ndarray:
         """Class ids `[...]` uint8 of raw ids `[...]` (any integer dtype).
 

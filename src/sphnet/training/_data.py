@@ -22,8 +22,8 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from sphnet._io import atomic_open
-from sphnet.data.datasets import LidarDataset
-from sphnet.errors import InputFileError
+from sphnet.data.datasets import LidarDataset, Sample
+from sphnet.errors import ConfigError, InputFileError
 from sphnet.nn import PointQueries
 from sphnet.projection import Projection, range_moments
 from sphnet.training.augment import Augmentation
@@ -36,6 +36,7 @@ __all__ = [
     "TrainingBatch",
     "TrainingScan",
     "TrainingScans",
+    "WeightClasses",
     "collate_scans",
     "epoch_subset",
 ]
@@ -52,6 +53,82 @@ def epoch_subset(sizes: Sequence[int], scans_per_epoch: int | None, seed: int, e
         offset += size
     flat = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
     return flat[rng.permutation(flat.size)].astype(np.int64)
+
+
+@dataclass(frozen=True)
+class WeightClasses:
+    """Raw classes weighed apart (``loss.own_weight_classes``), resolved against the training datasets.
+
+    A labelled point of raw class ``names[j]`` gets the label C + j, its weight class, before augmentation
+    and projection, so that the cell and point targets carry it; :class:`~sphnet.training.losses.
+    SegmentationLoss` scores it as ``classes[j]`` and weighs it by the frequency of its own cells.
+
+    Attributes:
+        names: the raw class names, as the label maps name them.
+        classes: `[J]` the class each name's raw ids map to (the same in every dataset).
+        raw_ids: per training dataset, per name, the raw ids `[k]` int64 of that name (empty where the
+            dataset's label map has no such name).
+        num_classes: C, the taxonomy's classes (ignore included).
+    """
+
+    names: tuple[str, ...]
+    classes: tuple[int, ...]
+    raw_ids: tuple[tuple[np.ndarray, ...], ...]
+    num_classes: int
+
+    @classmethod
+    def resolve(cls, names: Sequence[str], datasets: Sequence[LidarDataset]) -> WeightClasses | None:
+        """The weight classes of ``names`` in ``datasets`` (None for no names).
+
+        Raises:
+            ConfigError: a name that no dataset's label map knows, or whose raw ids map to the ignore class
+                or to different classes.
+        """
+        if not names:
+            return None
+        key = "config key 'loss.own_weight_classes'"
+        taxonomy = datasets[0].taxonomy
+        raw_ids: list[list[np.ndarray]] = [[] for _ in datasets]
+        classes: list[int] = []
+        for name in names:
+            found: dict[int, str] = {}  # class -> where it was found
+            for d, dataset in enumerate(datasets):
+                label_map = dataset.label_map
+                ids = label_map.raw_ids_named(name)
+                raw_ids[d].append(ids)
+                for r in ids.tolist():
+                    c = label_map.table.get(r, label_map.default)
+                    where = f"data.train.{d} ({label_map.name}) raw id {r}"
+                    found.setdefault(-1 if c is None else int(c), where)
+            if not found:
+                known = sorted({n for ds in datasets for n in ds.label_map.raw_names.values()})
+                raise ConfigError(
+                    f"{key}: no training label map names a raw class '{name}'; they name: {', '.join(known)}"
+                )
+            if len(found) > 1 or next(iter(found)) <= 0:
+                where = "; ".join(
+                    f"{w} -> {'ignore' if c <= 0 else taxonomy.class_names[c]}" for c, w in found.items()
+                )
+                raise ConfigError(
+                    f"{key}: raw class '{name}' must map to one class other than ignore in every training "
+                    f"dataset, got {where}"
+                )
+            classes.append(next(iter(found)))
+        return cls(tuple(names), tuple(classes), tuple(tuple(ids) for ids in raw_ids), taxonomy.num_classes)
+
+    @property
+    def total(self) -> int:
+        """C + J: the weight classes' count, those of the taxonomy included."""
+        return self.num_classes + len(self.names)
+
+    def labels(self, sample: Sample, dataset: int) -> np.ndarray:
+        """`[N]` int64: ``sample.labels`` with the labelled points of each named raw class as C + j."""
+        assert sample.labels is not None and sample.scan.labels is not None
+        out = sample.labels.astype(np.int64)
+        for j, ids in enumerate(self.raw_ids[dataset]):
+            if ids.size:
+                out[np.isin(sample.scan.labels, ids) & (out > 0)] = self.num_classes + j
+        return out
 
 
 class EpochSubsetSampler(Sampler[tuple[int, int]]):
@@ -167,9 +244,11 @@ class TrainingScans(Dataset):
         seed: int = 0,
         point_samples: int = 0,
         cache_dir: str | Path | None = None,
+        weight_classes: WeightClasses | None = None,
     ) -> None:
         self.data = _Datasets(datasets)
         self.projection = projection
+        self.weight_classes = weight_classes
         self.augment = Augmentation(augmentation or AugmentationConfig(), seed)
         self.seed = seed
         self.point_samples = point_samples
@@ -183,8 +262,10 @@ class TrainingScans(Dataset):
     def _cache_path(self, d: int, sample_id: str) -> Path:
         assert self.cache_dir is not None
         ds = self.data.datasets[d]
+        weighed_apart = [] if self.weight_classes is None else list(self.weight_classes.names)
         key = json.dumps(
             [self._projection_key, ds.name, str(Path(ds.root).resolve()), ds.label_map.name, sample_id]
+            + ([weighed_apart] if weighed_apart else [])
         )
         return self.cache_dir / f"{hashlib.sha1(key.encode()).hexdigest()}.pt"
 
@@ -208,7 +289,10 @@ class TrainingScans(Dataset):
                 sample.scan.metadata.get("path", sample.scan_id),
                 f"{dataset.name}: training scan {sample.scan_id} has no labels",
             )
-        points, labels, intensity = self.augment(sample, epoch, flat)
+        labels = sample.labels if self.weight_classes is None else self.weight_classes.labels(sample, d)
+        points, labels, intensity = self.augment.apply(
+            sample.points, labels, sample.scan.intensity, epoch, flat
+        )
         encoded = self.projection.encode(points, labels, intensity=intensity)
         assert encoded.target is not None and encoded.point_target is not None
         x, y = encoded.input.contiguous(), encoded.target.contiguous()
@@ -235,14 +319,23 @@ class ScanStatistics(Dataset):
     """flat index -> (sum r, sum r^2, occupied cells, labelled-cell counts `[C]`) of one scan.
 
     Ranges are those of the cells' closest points (what the network sees); counts are of the cell labels,
-    C the classes of the datasets' taxonomy.
+    C the classes of the datasets' taxonomy, `[C + J]` with ``weight_classes`` (:class:`WeightClasses`).
     """
 
-    def __init__(self, datasets: Sequence[LidarDataset], projection: Projection, indices: np.ndarray) -> None:
+    def __init__(
+        self,
+        datasets: Sequence[LidarDataset],
+        projection: Projection,
+        indices: np.ndarray,
+        weight_classes: WeightClasses | None = None,
+    ) -> None:
         self.data = _Datasets(datasets)
         self.projection = projection
         self.indices = indices
-        self.num_classes = datasets[0].taxonomy.num_classes
+        self.weight_classes = weight_classes
+        self.num_classes = (
+            datasets[0].taxonomy.num_classes if weight_classes is None else weight_classes.total
+        )
 
     def __len__(self) -> int:
         return int(self.indices.size)
@@ -256,7 +349,8 @@ class ScanStatistics(Dataset):
                 sample.scan.metadata.get("path", sample.scan_id),
                 f"{dataset.name}: training scan {sample.scan_id} has no labels",
             )
-        encoded = self.projection.encode(sample.points, sample.labels, intensity=sample.scan.intensity)
+        labels = sample.labels if self.weight_classes is None else self.weight_classes.labels(sample, d)
+        encoded = self.projection.encode(sample.points, labels, intensity=sample.scan.intensity)
         total, total_sq, count = range_moments(encoded)
         targets = [] if encoded.target is None else [encoded.target]
         return total, total_sq, count, count_labels(targets, self.num_classes)

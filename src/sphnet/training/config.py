@@ -211,6 +211,9 @@ class LossConfig:
     lovasz_weight: float = 1.0  # total = CE + lovasz_weight * Lovasz
     focal_gamma: float = 0.0  # > 0: the CE weighs each cell by (1 - p)^gamma, p its class's probability
     point_weight: float = 1.0  # a point head's loss (the same CE + Lovasz on its points) counts this much
+    # raw classes (names in the training label maps, e.g. [trunk, pole]) whose cells the CE weighs by their
+    # own labelled-cell frequency, as if they were classes of their own; they still score as their class
+    own_weight_classes: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -288,6 +291,18 @@ class TrainConfig:
                 raise ConfigError(
                     f"config key 'loss.{key}': expected a number >= 0, got {getattr(self.loss, key)}"
                 )
+        names = self.loss.own_weight_classes
+        for name in names:
+            if not name.strip() or names.count(name) > 1:
+                raise ConfigError(
+                    "config key 'loss.own_weight_classes': expected distinct raw class names of the training "
+                    f"label maps (e.g. [trunk, pole]), got {names}"
+                )
+        if names and self.loss.class_weights == "none":
+            raise ConfigError(
+                "config key 'loss.own_weight_classes': weighs raw classes by their own frequency, which "
+                "needs loss.class_weights other than none"
+            )
         self._validate_optimizer()
         if self.skip_nonfinite_steps < 0:
             raise ConfigError(

@@ -200,11 +200,13 @@ def weighted_cross_entropy(
     weights: torch.Tensor | Sequence[float] | None = None,
     ignore_index: int = 0,
     focal_gamma: float = 0.0,
+    weight_target: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Class-weighted cross-entropy, a weighted mean over the labelled cells of the batch.
 
-    ``L = sum_i w_{y_i} * (1 - p_i)^gamma * (-log p_i) / sum_i w_{y_i}``, p_i = softmax(z_i)_{y_i}, over cells
-    i with ``y_i != ignore``; gamma = 0 (the default) is the reduction of ``torch.nn.functional.cross_entropy(
+    ``L = sum_i w_{k_i} * (1 - p_i)^gamma * (-log p_i) / sum_i w_{k_i}``, p_i = softmax(z_i)_{y_i}, over cells
+    i with ``y_i != ignore``, where k_i is the cell's weight class: its class y_i unless ``weight_target``
+    names another. gamma = 0 (the default) and k = y is the reduction of ``torch.nn.functional.cross_entropy(
     weight=w, ignore_index=...)``, gamma > 0 the focal loss (Lin et al., "Focal loss for dense object
     detection", ICCV 2017), which leaves the cells the network already gets right out of the sum. When no cell
     is labelled, or all labelled cells have weight 0, the loss is 0 (``logits.sum() * 0``) instead of NaN.
@@ -212,9 +214,12 @@ def weighted_cross_entropy(
     Args:
         logits: `[batch, class, H, W]` raw scores.
         target: `[batch, H, W]` integer class ids.
-        weights: `[class]` per-class weights (None: 1 for every class).
+        weights: `[K]` weights per weight class (None: 1 for every cell); K = class without
+            ``weight_target``, K >= class with it.
         ignore_index: target id to skip.
         focal_gamma: gamma >= 0.
+        weight_target: `[batch, H, W]` weight class ids 0..K-1 (None: ``target``), e.g. a raw class that
+            scores as its class but is weighed by its own frequency (:class:`SegmentationLoss`).
 
     Returns:
         scalar loss (float32; float64 for float64 input).
@@ -228,13 +233,20 @@ def weighted_cross_entropy(
         w = torch.ones(num_classes, dtype=log_p.dtype, device=logits.device)
     else:
         w = as_tensor(weights, "weights", sequences=True).to(device=logits.device, dtype=log_p.dtype)
-        if w.shape != (num_classes,):
-            raise InputArrayError(f"weights: expected shape [{num_classes}], got {list(w.shape)}")
+        if w.ndim != 1 or (w.shape[0] != num_classes if weight_target is None else w.shape[0] < num_classes):
+            want = f"[{num_classes}]" if weight_target is None else f"[K] with K >= {num_classes}"
+            raise InputArrayError(f"weights: expected shape {want}, got {list(w.shape)}")
     valid = target != ignore_index
     safe_target = torch.where(valid, target, torch.zeros_like(target))
+    if weight_target is None:
+        weight_class = safe_target
+    else:
+        weight_class = _check_pair(logits, weight_target, "logits").to(target.device)
+        _check_target_range(weight_class, w.shape[0], ignore_index)
+        weight_class = torch.where(valid, weight_class, torch.zeros_like(weight_class))
     # -log p of the target class per cell, [batch, H, W]
     nll = -log_p.gather(1, safe_target.unsqueeze(1)).squeeze(1)
-    cell_w = w[safe_target] * valid.to(log_p.dtype)
+    cell_w = w[weight_class] * valid.to(log_p.dtype)
     focal = (-torch.expm1(-nll)).pow(focal_gamma) if focal_gamma else 1.0  # (1 - p)^gamma, exact near p = 1
     numerator = (cell_w * focal * nll).sum()
     denominator = cell_w.sum()
@@ -347,12 +359,19 @@ class SegmentationLoss(nn.Module):
 
     Both terms skip cells whose target is ``ignore_index``; Lovász uses the classes present in the batch.
 
+    With ``weight_classes`` (``loss.own_weight_classes``: raw classes weighed apart) targets may also hold
+    the ids C .. C + J - 1 (C = class channels): target C + j scores as class ``weight_classes[j]`` in both
+    terms and weighs ``weights[C + j]`` in the cross-entropy, so that, say, tree trunks (class vegetation)
+    weigh by their own frequency rather than by that of the canopy around them.
+
     Args:
-        weights: `[class]` per-class CE weights (:func:`class_weights`), or None for uniform weights.
+        weights: `[class]` per-class CE weights (:func:`class_weights`), `[class + J]` with
+            ``weight_classes``, or None for uniform weights.
         lovasz_weight: factor of the Lovász term (paper: 1).
         ce_weight: factor of the cross-entropy term (paper: 1).
         ignore_index: the ignored target id.
         focal_gamma: the cross-entropy's focal exponent (paper: 0, plain cross-entropy).
+        weight_classes: `[J]` the class each extra weight class scores as (None or empty: none).
 
     ``forward(logits [batch, class, H, W], target [batch, H, W]) -> (total, {"cross_entropy": ..., "lovasz":
     ...})``; the parts are detached scalars for logging, ``total`` carries the gradient.
@@ -367,6 +386,7 @@ class SegmentationLoss(nn.Module):
         ce_weight: float = 1.0,
         ignore_index: int = 0,
         focal_gamma: float = 0.0,
+        weight_classes: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
         for name, value in (("lovasz_weight", lovasz_weight), ("ce_weight", ce_weight)):
@@ -383,12 +403,43 @@ class SegmentationLoss(nn.Module):
         self.ce_weight = float(ce_weight)
         self.ignore_index = int(ignore_index)
         self.focal_gamma = _check_focal_gamma(focal_gamma)
+        extra = [] if weight_classes is None else list(weight_classes)
+        if any(isinstance(c, bool) or not isinstance(c, int) or c < 0 for c in extra):
+            raise ConfigError(f"weight_classes: expected class ids >= 0, got {extra!r}")
+        # weight class -> the class it scores as: identity on 0 .. C - 1, then weight_classes
+        fold = None
+        if extra:
+            c = -1 if self.weights is None else self.weights.shape[0] - len(extra)
+            if max(extra) >= c:
+                got = None if self.weights is None else list(self.weights.shape)
+                raise ConfigError(
+                    f"weight_classes {extra}: expected weights [C + {len(extra)}] with every class id below "
+                    f"C, got weights {got}"
+                )
+            fold = torch.cat([torch.arange(c), torch.tensor(extra, dtype=torch.int64)])
+        self.weight_classes = tuple(extra)
+        self.register_buffer("fold", fold)
 
     def forward(
         self, logits: torch.Tensor, target: torch.Tensor
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        weight_target = None
+        if self.fold is not None:
+            weight_target = _check_pair(logits, target, "logits")
+            classes = self.fold.shape[0] - len(self.weight_classes)
+            if logits.shape[1] != classes:
+                raise InputArrayError(
+                    f"logits: expected {classes} class channels (the weights' C), got {logits.shape[1]}"
+                )
+            _check_target_range(weight_target, self.fold.shape[0], self.ignore_index)
+            target = self.fold[weight_target]
         ce = weighted_cross_entropy(
-            logits, target, self.weights, ignore_index=self.ignore_index, focal_gamma=self.focal_gamma
+            logits,
+            target,
+            self.weights,
+            ignore_index=self.ignore_index,
+            focal_gamma=self.focal_gamma,
+            weight_target=weight_target,
         )
         if self.lovasz_weight > 0:
             lov = lovasz_softmax(
@@ -405,4 +456,5 @@ class SegmentationLoss(nn.Module):
     def extra_repr(self) -> str:
         w = None if self.weights is None else [round(float(x), 4) for x in self.weights]
         focal = f", focal_gamma={self.focal_gamma:g}" if self.focal_gamma else ""
-        return f"weights={w}, ce_weight={self.ce_weight}, lovasz_weight={self.lovasz_weight}{focal}"
+        extra = f", weight_classes={list(self.weight_classes)}" if self.weight_classes else ""
+        return f"weights={w}, ce_weight={self.ce_weight}, lovasz_weight={self.lovasz_weight}{focal}{extra}"

@@ -88,6 +88,7 @@ from sphnet.training._data import (
     ScanStatistics,
     TrainingBatch,
     TrainingScans,
+    WeightClasses,
     collate_scans,
     epoch_subset,
 )
@@ -229,8 +230,9 @@ class Statistics:
     """What the trainer measures on the first epoch's scans before training (or reads from a checkpoint).
 
     Attributes:
-        class_counts: labelled cells per class `[C]` of the taxonomy (index 0: ignore or empty).
-        class_weights: loss weight per class, or None (``loss.class_weights: none``).
+        class_counts: labelled cells per class `[C]` of the taxonomy (index 0: ignore or empty), `[C + J]`
+            with J raw classes weighed apart (``loss.own_weight_classes``, :class:`WeightClasses`).
+        class_weights: loss weight per class (and weight class), or None (``loss.class_weights: none``).
         normalization: the measured range normalisation, or None when the config fixes it.
         scans, seconds: how many scans were read and how long it took (0 when read from a checkpoint).
     """
@@ -267,6 +269,7 @@ class Run:
     amp: bool
     amp_note: str
     init_note: str | None = None  # where model.init's weights came from and which tensors were new
+    weight_classes: WeightClasses | None = None  # raw classes weighed apart (loss.own_weight_classes)
 
 
 @dataclass
@@ -299,6 +302,7 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
     for i, (label, dataset) in enumerate(val_sets):
         _check_labelled(dataset, label, f"data.val.{i}")
     sensors = tuple(dict.fromkeys(name for dataset in train_sets for name in dataset.sensors()))
+    weight_classes = WeightClasses.resolve(config.loss.own_weight_classes, train_sets)
 
     model_name, model_kwargs, model, projection = _model_and_projection(config, taxonomy, sensors, checkpoint)
     init_note = None
@@ -310,7 +314,7 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
         start = None
         if config.model.init is not None:
             start, init_note = _initial_weights(config.model.init, model_name, model, projection, taxonomy)
-        statistics = _statistics(config, train_sets, projection, dist.is_main, start)
+        statistics = _statistics(config, train_sets, projection, dist.is_main, start, weight_classes)
         if statistics.normalization is not None:
             projection = projection.with_range_normalization(statistics.normalization)
 
@@ -330,6 +334,7 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
         None if weights is None else torch.tensor(weights, dtype=torch.float32),
         lovasz_weight=config.loss.lovasz_weight,
         focal_gamma=config.loss.focal_gamma,
+        weight_classes=None if weight_classes is None else weight_classes.classes,
     ).to(device)
     optimizer = _optimizer(config, model)
     sampler = EpochSubsetSampler(
@@ -342,6 +347,7 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
         point_samples=config.data.point_samples if model.input_spec.point_head else 0,
         cache_dir=config.data.cache_dir,
         augmentation=config.augmentation,
+        weight_classes=weight_classes,
     )
     loader = DataLoader(
         _Guarded(scans, "training scan"),
@@ -374,6 +380,7 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
         amp=amp,
         amp_note=amp_note,
         init_note=init_note,
+        weight_classes=weight_classes,
     )
 
 
@@ -494,6 +501,7 @@ def _check_resumable(
 _FIXED_ON_RESUME = {
     "projection": "projection (the network was trained on its inputs)",
     "loss.class_weights": "class weights (measured when the run started)",
+    "loss.own_weight_classes": "raw classes weighed apart (their weights were measured when the run started)",
     "optimizer.name": "optimiser and its state",
     "optimizer.schedule": "learning-rate schedule and its state",
 }
@@ -545,18 +553,20 @@ def _statistics(
     projection: Projection,
     show: bool,
     start: RangeNormalization | None = None,
+    weight_classes: WeightClasses | None = None,
 ) -> Statistics:
-    """Labelled-cell counts and class weights, and the range normalisation unless the config fixes both
-    ``projection.range_mean`` and ``range_std``, from the scans of epoch 0; a fine-tune keeps the
-    normalisation ``start`` of the weights it starts from where the config leaves it open."""
+    """Labelled-cell counts and class weights (of the classes and ``weight_classes``), and the range
+    normalisation unless the config fixes both ``projection.range_mean`` and ``range_std``, from the scans of
+    epoch 0; a fine-tune keeps the normalisation ``start`` of the weights it starts from where the config
+    leaves it open."""
     from sphnet._progress import Progress
 
     indices = epoch_subset([len(d) for d in datasets], config.data.scans_per_epoch, config.seed, 0)
-    stats = ScanStatistics(datasets, projection, indices)
+    stats = ScanStatistics(datasets, projection, indices, weight_classes)
     loader = DataLoader(_Guarded(stats, "training scan"), batch_size=None, num_workers=config.data.workers)
     total = total_sq = 0.0
     cells = 0
-    counts = torch.zeros(datasets[0].taxonomy.num_classes, dtype=torch.int64)
+    counts = torch.zeros(stats.num_classes, dtype=torch.int64)
     t0 = time.perf_counter()
     bar = Progress(loader, total=len(stats), desc="statistics", enabled=config.progress and show)
     for item in bar:
@@ -877,6 +887,11 @@ class Trainer:
         if stats.scans:
             self.print(f"  statistics over {stats.scans} scans in {stats.seconds:.1f} s")
         names = run.taxonomy.class_names[1:]
+        if run.weight_classes is not None:
+            w = run.weight_classes
+            names += tuple(
+                f"{n} ({run.taxonomy.class_names[c]})" for n, c in zip(w.names, w.classes, strict=True)
+            )
         counts = ", ".join(f"{n} {c}" for n, c in zip(names, stats.class_counts[1:], strict=True))
         self.print(f"  labelled cells: {counts} (ignore/empty: {stats.class_counts[0]})")
         weights = (
