@@ -213,3 +213,10 @@ def test_malformed_user_yaml_raises_label_map_error_naming_the_file(
 def test_missing_yaml_path_raises(tmp_path: Path) -> None:
     with pytest.raises(LabelMapError, match="does not exist"):
         load_label_map(tmp_path / "none.yaml")
+
+
+def test_raw_ids_named_finds_every_raw_id_of_a_raw_class_name_in_any_spelling():
+    kitti = load_label_map("semantickitti")
+    assert kitti.raw_ids_named("trunk").tolist() == [71]
+    assert kitti.raw_ids_named("Traffic_Sign").tolist() == [81]
+    assert kitti.raw_ids_named("no such class").size == 0
