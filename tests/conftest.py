@@ -1,19 +1,36 @@
 """Shared fixtures of the test suite."""
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 import torch
 
 
+@contextlib.contextmanager
+def _torch_threads(n: int) -> Iterator[None]:
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 @pytest.fixture
 def one_torch_thread():
     """One intra-op thread: small networks are latency-bound, and on a shared 2-core machine two threads
     spin against each other (measured 20-30x slower)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+    with _torch_threads(1):
+        yield
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread_for_module():
+    """:func:`one_torch_thread` for module-scoped fixtures, which are made before a test's own fixtures."""
+    with _torch_threads(1):
+        yield
 
 
 @pytest.fixture(scope="session")

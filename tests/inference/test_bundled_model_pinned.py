@@ -33,7 +33,9 @@ from sphnet.data.simulate import write_dataset
 FIXTURE = Path(__file__).parents[1] / "fixtures" / "sphnet_small_sim_demo_pinned.npz"
 CASES = (("seen", "hdl64e", 0.0), ("unseen", "os1_64", 0.0), ("tilted", "hdl64e", 12.0))
 LOGIT_MAX_CHANGE = 0.25  # largest change of any logit: CPU differences seen so far reach 0.10
-LOGIT_MEDIAN_CHANGE = 0.01  # typical change (float16 storage alone: about 1e-3)
+LOGIT_MEDIAN_CHANGE = 0.01  # typical change, over all and over occupied cells (float16 storage: about 1e-3)
+CLOSE_CALL = 0.25  # a cell may change class where its pinned logits of the two lay this close (seen: 0.10)
+CELLS_CHANGED = 0.03  # at most this share of the occupied cells may change class (seen: 14 of 1,090)
 LABEL_AGREEMENT = 0.97  # share of points whose label must equal the pinned one (across CPUs seen: 0.989)
 
 
@@ -46,16 +48,17 @@ def demo_scans(folder: str | Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
     return [(CASES[i][0], dataset[i].points, dataset[i].labels) for i in range(len(CASES))]
 
 
-def predict(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cell logits `[C, H, W]` float32 and labels `[N]` uint8 of the bundled ``sphnet_small_sim`` model with
-    kNN refinement, on the CPU."""
+def predict(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cell logits `[C, H, W]` float32, labels `[N]` uint8 and occupancy `[H, W]` bool of the bundled
+    ``sphnet_small_sim`` model with kNN refinement, on the CPU."""
     from sphnet.inference import Segmenter
     from sphnet.weights import bundled_weights_path
 
     segmenter = Segmenter.from_checkpoint(bundled_weights_path("sphnet_small_sim"), decoder="knn")
     with torch.inference_mode():
         logits = segmenter.model(segmenter.projection.encode(torch.from_numpy(points)).input[None])[0]
-    return logits.float().numpy(), segmenter.segment(points)
+    prediction = segmenter.predict(points)
+    return logits.float().numpy(), prediction.labels, prediction.occupancy
 
 
 @pytest.fixture(scope="module")
@@ -64,13 +67,8 @@ def scans(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[str, np.ndarra
 
 
 @pytest.fixture(scope="module")
-def predictions(scans) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)  # as the pinned ones were made
-    try:
-        return {name: predict(points) for name, points, _ in scans}
-    finally:
-        torch.set_num_threads(before)
+def predictions(scans, one_torch_thread_for_module) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    return {name: predict(points) for name, points, _ in scans}
 
 
 def test_simulated_demo_scans_are_the_pinned_ones(scans):
@@ -82,31 +80,34 @@ def test_simulated_demo_scans_are_the_pinned_ones(scans):
 
 def test_bundled_model_logits_equal_the_pinned_ones_within_cpu_rounding(predictions):
     pinned = np.load(FIXTURE)
-    for name, (logits, _) in predictions.items():
+    for name, (logits, _, occupied) in predictions.items():
         expected = pinned[f"{name}_logits"].astype(np.float32)
         assert logits.shape == expected.shape
         change = np.abs(logits - expected)
         assert change.max() <= LOGIT_MAX_CHANGE, f"{name}: a logit moved by {change.max():.3f}"
-        median = float(np.median(change))
-        assert median <= LOGIT_MEDIAN_CHANGE, f"{name}: median logit change {median:.4f}"
+        for where, values in (("cells", change), ("occupied cells", change[:, occupied])):
+            median = float(np.median(values))
+            assert median <= LOGIT_MEDIAN_CHANGE, f"{name}: median logit change over {where} {median:.4f}"
 
 
-def test_bundled_model_changes_only_close_cell_decisions(predictions):
+def test_bundled_model_changes_only_few_and_close_cell_decisions(predictions):
     """A cell may take another class than the pinned one only where the pinned logits of the two classes
-    lie within twice the largest allowed logit change of each other."""
+    lay within ``CLOSE_CALL`` of each other, and few occupied cells may."""
     pinned = np.load(FIXTURE)
-    for name, (logits, _) in predictions.items():
+    for name, (logits, _, occupied) in predictions.items():
         expected = pinned[f"{name}_logits"].astype(np.float32)[1:]  # class 0 (ignore) never wins
         now = logits[1:].argmax(axis=0)
         before = expected.argmax(axis=0)
         gap = np.take_along_axis(expected, before[None], 0)[0] - np.take_along_axis(expected, now[None], 0)[0]
-        far = gap > 2 * LOGIT_MAX_CHANGE
+        far = gap > CLOSE_CALL
         assert not far.any(), f"{name}: {int(far.sum())} cells changed a decision that was not close"
+        changed = int((now != before)[occupied].sum())
+        assert changed <= CELLS_CHANGED * occupied.sum(), f"{name}: {changed} occupied cells changed class"
 
 
 def test_bundled_model_labels_equal_the_pinned_labels_but_for_close_calls(predictions):
     pinned = np.load(FIXTURE)
-    for name, (_, labels) in predictions.items():
+    for name, (_, labels, _) in predictions.items():
         expected = pinned[name]
         assert labels.shape == expected.shape
         agree = float((labels == expected).mean())
@@ -123,7 +124,7 @@ if __name__ == "__main__":
     with tempfile.TemporaryDirectory() as tmp:
         pinned: dict[str, np.ndarray] = {}
         for name, points, _ in demo_scans(tmp):
-            logits, labels = predict(points)
+            logits, labels, _ = predict(points)
             pinned[name] = labels
             pinned[f"{name}_logits"] = logits.astype(np.float16)
             pinned[f"{name}_points_sha"] = np.frombuffer(hashlib.sha256(points.tobytes()).digest(), np.uint8)

@@ -513,3 +513,19 @@ def test_weight_classes_need_matching_weights_targets_and_logits():
             weight_target=torch.ones(1, 2, 2, dtype=torch.int64),
         )
     assert "weight_classes=[2]" in repr(loss_fn)
+
+
+def test_weight_classes_keep_an_ignore_id_outside_the_classes_and_stay_out_of_the_state_dict():
+    gen = torch.Generator().manual_seed(10)
+    logits = torch.randn(1, 3, 2, 3, generator=gen, dtype=torch.float64)
+    extended = torch.tensor([[[1, 3, 255], [2, 255, 3]]])  # 3: a weight class of class 2; 255 ignored
+    loss_fn = SegmentationLoss([1.0, 1.0, 0.5, 2.0], ignore_index=255, weight_classes=[2])
+    _, parts = loss_fn(logits, extended)
+    folded = torch.tensor([[[1, 2, 255], [2, 255, 2]]])
+    per_cell = torch.tensor([[[1.0, 2.0, 0.0], [0.5, 0.0, 2.0]]], dtype=torch.float64)
+    nll = -F.log_softmax(logits, dim=1).gather(1, folded.clamp_max(2)[:, None])[:, 0]
+    expected = (per_cell * nll).sum() / per_cell.sum()
+    assert float(parts["cross_entropy"]) == pytest.approx(float(expected), abs=1e-12)
+    lov = lovasz_softmax(torch.softmax(logits, dim=1), folded, ignore_index=255)
+    assert float(parts["lovasz"]) == pytest.approx(float(lov), abs=1e-12)
+    assert "fold" not in loss_fn.state_dict() and "weights" in loss_fn.state_dict()

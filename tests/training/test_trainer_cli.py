@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import torch
 import yaml
 
 from sphnet.checkpoint import load_checkpoint
@@ -89,9 +90,14 @@ def test_train_weighs_named_raw_classes_by_their_own_frequency(
     weights_line = next(line for line in printed.splitlines() if "class weights" in line)
     assert "trunk (vegetation)" in weights_line and "pole (man-made)" in weights_line
     training = load_checkpoint(out / "last.pt")["training"]
-    assert len(training["class_counts"]) == len(training["class_weights"]) == 6 + 2
+    counts, weights = training["class_counts"], training["class_weights"]
+    assert len(counts) == len(weights) == 6 + 2
+    # trunk (index 6) and pole (7) weigh by their own, rarer cells: more than the classes they score as
+    assert counts[6] > 0 and weights[6] > weights[5] and (counts[7] == 0 or weights[7] > weights[4])
     assert main([*args[:3], str(out), "--resume", "--set", "epochs=2"]) == 2  # the weights were measured
     assert "loss.own_weight_classes" in _error_line(capsys)
+    assert main([*args, "--resume", "--set", "epochs=2"]) == 0
+    assert load_checkpoint(out / "last.pt")["training"]["class_weights"] == weights
     assert (
         main(
             [
@@ -106,6 +112,21 @@ def test_train_weighs_named_raw_classes_by_their_own_frequency(
         == 2
     )
     assert "no training label map names a raw class 'trnk'" in _error_line(capsys)
+
+
+@pytest.mark.filterwarnings("ignore:class weights:UserWarning")
+def test_resuming_a_run_from_before_raw_classes_weighed_apart_with_them_is_refused(
+    tiny_config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    assert main(["train", str(tiny_config), "--out", str(out)]) == 0
+    capsys.readouterr()
+    checkpoint = torch.load(out / "last.pt", weights_only=False)
+    del checkpoint["config"]["loss"]["own_weight_classes"]  # as a checkpoint written before the key existed
+    torch.save(checkpoint, out / "last.pt")
+    resume = ["--resume", "--set", "epochs=2", "--set", "loss.own_weight_classes=[trunk]"]
+    assert main(["train", str(tiny_config), "--out", str(out), *resume]) == 2
+    assert "weighed 0 raw classes apart" in _error_line(capsys)
 
 
 def test_unknown_config_key_gives_one_line_and_exit_2(

@@ -20,6 +20,7 @@ from sphnet.training._data import (
     epoch_subset,
 )
 from sphnet.training.config import AugmentationConfig
+from sphnet.training.losses import class_weights
 
 SPHERE = SphericalProjection(8)
 
@@ -149,3 +150,19 @@ def test_weight_classes_refuse_unknown_names_and_names_of_ignored_raw_classes(si
         WeightClasses.resolve(["trnk"], [sim])
     with pytest.raises(ConfigError, match=r"'unlabeled'.*ignore"):
         WeightClasses.resolve(["unlabeled"], [sim])
+
+
+def test_a_weight_class_without_cells_weighs_as_its_class(sim) -> None:
+    weighed = WeightClasses.resolve(["trunk", "pole"], [sim])
+    c = sim.taxonomy.num_classes
+    counts = torch.tensor([50, 10, 20, 30, 40, 60, 8, 0])  # no pole cell among the scans counted
+    with pytest.warns(UserWarning, match="raw class 'pole' has no labelled cell"):
+        weights = weighed.weights(counts, "inverse")
+    plain = class_weights(counts[: c + 1], "inverse").tolist()  # the classes and trunk
+    assert weights[: c + 1] == pytest.approx(plain)
+    assert weights[c + 1] == weights[weighed.classes[1]]
+
+
+def test_weight_classes_refuse_two_spellings_of_one_raw_class(sim) -> None:
+    with pytest.raises(ConfigError, match="'Trunk' and 'trunk' name the same raw class"):
+        WeightClasses.resolve(["trunk", "Trunk"], [sim])

@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +29,7 @@ from sphnet.nn import PointQueries
 from sphnet.projection import Projection, range_moments
 from sphnet.training.augment import Augmentation
 from sphnet.training.config import AugmentationConfig
-from sphnet.training.losses import count_labels
+from sphnet.training.losses import class_weights, count_labels
 
 __all__ = [
     "EpochSubsetSampler",
@@ -90,11 +91,14 @@ class WeightClasses:
         taxonomy = datasets[0].taxonomy
         raw_ids: list[list[np.ndarray]] = [[] for _ in datasets]
         classes: list[int] = []
-        for name in names:
+        for i, name in enumerate(names):
             found: dict[int, str] = {}  # class -> where it was found
             for d, dataset in enumerate(datasets):
                 label_map = dataset.label_map
                 ids = label_map.raw_ids_named(name)
+                for other, earlier in zip(names, raw_ids[d], strict=False):
+                    if np.intersect1d(ids, earlier).size:
+                        raise ConfigError(f"{key}: '{names[i]}' and '{other}' name the same raw class")
                 raw_ids[d].append(ids)
                 for r in ids.tolist():
                     c = label_map.table.get(r, label_map.default)
@@ -120,6 +124,25 @@ class WeightClasses:
     def total(self) -> int:
         """C + J: the weight classes' count, those of the taxonomy included."""
         return self.num_classes + len(self.names)
+
+    def weights(self, counts: torch.Tensor, mode: str) -> list[float]:
+        """`[C + J]` loss weights from labelled-cell counts `[C + J]`: :func:`~sphnet.training.losses.
+        class_weights` over the classes and the weight classes with cells; a weight class without cells
+        (none in the scans counted) weighs as its class, as it would without ``loss.own_weight_classes``."""
+        c = self.num_classes
+        keep = [*range(c), *(c + j for j in range(len(self.names)) if int(counts[c + j]) > 0)]
+        out = torch.zeros(self.total)
+        out[keep] = class_weights(counts[keep], mode)
+        for j, (name, cls) in enumerate(zip(self.names, self.classes, strict=True)):
+            if c + j not in keep:
+                warnings.warn(
+                    f"class weights: raw class '{name}' has no labelled cell in the training counts; it "
+                    "weighs as its class",
+                    UserWarning,
+                    stacklevel=2,
+                )
+                out[c + j] = out[cls]
+        return [float(w) for w in out]
 
     def labels(self, sample: Sample, dataset: int) -> np.ndarray:
         """`[N]` int64: ``sample.labels`` with the labelled points of each named raw class as C + j."""

@@ -418,7 +418,7 @@ class SegmentationLoss(nn.Module):
                 )
             fold = torch.cat([torch.arange(c), torch.tensor(extra, dtype=torch.int64)])
         self.weight_classes = tuple(extra)
-        self.register_buffer("fold", fold)
+        self.register_buffer("fold", fold, persistent=False)
 
     def forward(
         self, logits: torch.Tensor, target: torch.Tensor
@@ -432,7 +432,8 @@ class SegmentationLoss(nn.Module):
                     f"logits: expected {classes} class channels (the weights' C), got {logits.shape[1]}"
                 )
             _check_target_range(weight_target, self.fold.shape[0], self.ignore_index)
-            target = self.fold[weight_target]
+            ignored = weight_target == self.ignore_index  # the ignore id may lie outside 0 .. C + J - 1
+            target = torch.where(ignored, self.ignore_index, self.fold[weight_target.masked_fill(ignored, 0)])
         ce = weighted_cross_entropy(
             logits,
             target,

@@ -310,6 +310,14 @@ def build_run(config: TrainConfig, checkpoint: dict[str, Any] | None = None) -> 
         _check_resumable(checkpoint, model_name, config, taxonomy)
         training = checkpoint["training"] or {}
         statistics = Statistics(training["class_counts"], training.get("class_weights"))
+        expected = taxonomy.num_classes if weight_classes is None else weight_classes.total
+        if len(statistics.class_counts) != expected:  # a checkpoint older than loss.own_weight_classes
+            raise ConfigError(
+                f"{checkpoint.get('path', 'checkpoint')}: its run weighed "
+                f"{len(statistics.class_counts) - taxonomy.num_classes} raw classes apart, the config asks "
+                f"for loss.own_weight_classes {config.loss.own_weight_classes}; a resumed run keeps the "
+                "class weights measured when it started"
+            )
     else:
         start = None
         if config.model.init is not None:
@@ -589,7 +597,9 @@ def _statistics(
             measured.std if p.range_std is None else p.range_std,
         )
     weights = None
-    if config.loss.class_weights != "none":
+    if weight_classes is not None:
+        weights = weight_classes.weights(counts, config.loss.class_weights)
+    elif config.loss.class_weights != "none":
         weights = [float(w) for w in class_weights(counts, config.loss.class_weights)]
     return Statistics(
         class_counts=[int(v) for v in counts],
