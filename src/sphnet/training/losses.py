@@ -431,9 +431,9 @@ class SegmentationLoss(nn.Module):
                 raise InputArrayError(
                     f"logits: expected {classes} class channels (the weights' C), got {logits.shape[1]}"
                 )
-            _check_target_range(weight_target, self.fold.shape[0], self.ignore_index)
-            ignored = weight_target == self.ignore_index  # the ignore id may lie outside 0 .. C + J - 1
-            target = torch.where(ignored, self.ignore_index, self.fold[weight_target.masked_fill(ignored, 0)])
+            # clamped for the lookup only: weighted_cross_entropy checks the range of weight_target itself
+            folded = self.fold[weight_target.clamp(0, self.fold.shape[0] - 1)]
+            target = torch.where(weight_target == self.ignore_index, self.ignore_index, folded)
         ce = weighted_cross_entropy(
             logits,
             target,
