@@ -10,11 +10,14 @@ Layout (version 2)::
      "sensors": [sensor names of the training data, in order],
      "config": {...resolved training config...},
      "training": {"epoch", "step", "optimizer", "scheduler", "scaler", "rng", ...} | None,
-     "metrics": {...last validation metrics...} | None}
+     "metrics": {...last validation metrics...} | None,
+     "calibration": {"offsets": [C floats], ...} | None}      # optional: class logit offsets fitted later
 
 The taxonomy is the one the model predicts (:class:`sphnet.data.taxonomy.Taxonomy`; ``colors`` may be
-missing in older files, which are all ``sphnet5``). Version 1 (no ``sensors``; the trainer wrote them
-into ``config.data.train[i].sensors``) still loads:
+missing in older files, which are all ``sphnet5``). ``calibration`` (absent in older files) holds the class
+logit offsets that ``sphnet calibrate`` fitted (:mod:`sphnet.evaluation.calibrate`) and where they come
+from; every sphnet command adds them to the model's logits (:func:`logit_offsets`). Version 1 (no
+``sensors``; the trainer wrote them into ``config.data.train[i].sensors``) still loads:
 :func:`load_checkpoint` fills ``sensors`` from that config. Only tensors, dicts, lists, str, int, float,
 bool and None occur inside, so that loading never unpickles code. Files are written atomically
 (temporary file + rename).
@@ -45,6 +48,7 @@ __all__ = [
     "export_weights",
     "load_checkpoint",
     "load_weights",
+    "logit_offsets",
     "model_from_checkpoint",
     "plain",
     "save_checkpoint",
@@ -58,6 +62,7 @@ TAXONOMY: dict[str, Any] = SPHNET5.to_dict()
 """The default taxonomy (``sphnet5``: the paper's five classes plus class 0, ignore), as stored."""
 
 _KEYS = ("model", "state_dict", "projection", "taxonomy", "sensors", "config", "training", "metrics")
+_OPTIONAL_KEYS = ("calibration",)  # written by newer versions; older files load without them
 
 
 def plain(value: Any) -> Any:
@@ -89,11 +94,13 @@ def save_checkpoint(path: str | os.PathLike[str], **parts: Any) -> None:
         parts: ``model`` ({"name", "kwargs"}), ``state_dict`` (a model's; "module." prefixes are removed),
             ``projection`` (a projection or its ``to_dict()``), and optionally ``taxonomy`` (a
             :class:`~sphnet.data.taxonomy.Taxonomy` or its ``to_dict()``; default :data:`TAXONOMY`),
-            ``sensors`` (names), ``config``, ``training``, ``metrics``.
+            ``sensors`` (names), ``config``, ``training``, ``metrics``, ``calibration`` (``{"offsets": [C
+            floats], ...}``, :func:`logit_offsets`).
     """
-    unknown = sorted(set(parts) - set(_KEYS))
+    unknown = sorted(set(parts) - set(_KEYS) - set(_OPTIONAL_KEYS))
     if unknown:
-        raise ConfigError(f"save_checkpoint: unknown parts {unknown} (known: {', '.join(_KEYS)})")
+        known = ", ".join(_KEYS + _OPTIONAL_KEYS)
+        raise ConfigError(f"save_checkpoint: unknown parts {unknown} (known: {known})")
     for required in ("model", "state_dict", "projection"):
         if required not in parts:
             raise ConfigError(f"save_checkpoint: the part '{required}' is required")
@@ -118,6 +125,7 @@ def save_checkpoint(path: str | os.PathLike[str], **parts: Any) -> None:
         "config": plain(parts.get("config")),
         "training": plain(parts.get("training")),
         "metrics": plain(parts.get("metrics")),
+        "calibration": plain(parts.get("calibration")),
     }
     buffer = io.BytesIO()
     torch.save(ckpt, buffer)
@@ -202,7 +210,8 @@ def export_weights(
     """Copy a checkpoint (a file, or one already loaded by :func:`load_checkpoint`) without its training
     state (optimiser, scheduler, RNG): what inference needs."""
     ckpt = source if isinstance(source, Mapping) else load_checkpoint(source)
-    save_checkpoint(target, **{k: ckpt[k] for k in _KEYS if k != "training"})
+    keys = [k for k in _KEYS + _OPTIONAL_KEYS if k != "training" and k in ckpt]
+    save_checkpoint(target, **{k: ckpt[k] for k in keys})
 
 
 def _where(ckpt: Mapping[str, Any]) -> str:
@@ -234,6 +243,29 @@ def taxonomy_from_checkpoint(ckpt: Mapping[str, Any]) -> Taxonomy:
         return Taxonomy.from_dict(stored, source=_where(ckpt))
     except LabelMapError as err:
         raise CheckpointError(f"{_where(ckpt)}: unusable taxonomy '{name}' ({err})") from None
+
+
+def logit_offsets(ckpt: Mapping[str, Any]) -> torch.Tensor | None:
+    """The class logit offsets `[C]` float32 of a calibrated checkpoint (``calibration.offsets``, one per
+    class of its taxonomy, ignore included), None for a checkpoint without ``calibration``.
+
+    Raises:
+        CheckpointError: a ``calibration`` entry without C finite offsets.
+    """
+    entry = ckpt.get("calibration")
+    if entry is None:
+        return None
+    classes = taxonomy_from_checkpoint(ckpt).num_classes
+    offsets = entry.get("offsets") if isinstance(entry, Mapping) else None
+    numbers = isinstance(offsets, list | tuple) and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in offsets
+    )
+    if not numbers or len(offsets) != classes or not all(np.isfinite(offsets)):
+        raise CheckpointError(
+            f"{_where(ckpt)}: field 'calibration.offsets': expected {classes} finite numbers (one per class "
+            f"of the taxonomy, ignore included), got {offsets!r}"
+        )
+    return torch.tensor([float(v) for v in offsets], dtype=torch.float32)
 
 
 def check_taxonomy(ckpt: Mapping[str, Any], class_names: Sequence[str] | None = None) -> Taxonomy:

@@ -310,6 +310,74 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_evaluate)
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from sphnet._io import check_output_file
+    from sphnet.checkpoint import export_weights
+    from sphnet.evaluation.calibrate import calibrate
+    from sphnet.export import refuse_the_source
+    from sphnet.inference import Segmenter
+    from sphnet.weights import resolve_weights
+
+    out = check_output_file(args.out)
+    source = resolve_weights(args.model)
+    refuse_the_source(source, out)
+    segmenter = Segmenter.from_checkpoint(
+        source, device=args.device, decoder=_decoder(args), calibrated=False
+    )
+    result = calibrate(
+        segmenter,
+        args.data,
+        dataset=args.dataset,
+        split=args.split,
+        max_scans=args.max_scans,
+        max_class_loss=args.max_class_loss / 100.0,
+        progress=not args.quiet,
+        **({} if args.label_map is None else {"label_map": args.label_map}),
+    )
+    print(result.to_markdown())
+    export_weights({**segmenter.checkpoint, "calibration": result.entry()}, out)
+    print(f"wrote {out}: the model of {args.model or 'the bundled model'} with these offsets")
+    return 0
+
+
+def _add_calibrate(sub: argparse._SubParsersAction) -> None:
+    from sphnet.evaluation.calibrate import MAX_CLASS_LOSS
+
+    p = sub.add_parser(
+        "calibrate",
+        help="fit one logit offset per class on labelled scans the model was not trained on (the mIoU of "
+        "their points is maximised) and write the model with them, for every other command",
+    )
+    p.add_argument("data", nargs="+", metavar="DATA", help="dataset roots (e.g. ROOT with ROOT/sequences/NN)")
+    p.add_argument("--out", required=True, help="the checkpoint to write (the model and its offsets)")
+    p.add_argument(
+        "--model", default=None, help="checkpoint or bundled model name (default: the bundled model)"
+    )
+    p.add_argument(
+        "--dataset",
+        default="semantickitti",
+        help="dataset adapter of every root, as for evaluate (default: semantickitti; simulated, ...)",
+    )
+    p.add_argument("--split", default=None, help="the adapter's split; default: every sequence present")
+    p.add_argument("--max-scans", type=int, default=None, help="use at most this many scans per root")
+    p.add_argument(
+        "--max-class-loss",
+        type=_percentage_points,
+        default=100.0 * MAX_CLASS_LOSS,
+        metavar="POINTS",
+        help=f"the most IoU points any class may lose to the offsets (default {100.0 * MAX_CLASS_LOSS:g})",
+    )
+    p.add_argument(
+        "--label-map",
+        default=None,
+        help="label map (shipped name or YAML path) of the roots' raw ids into the model's taxonomy",
+    )
+    p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N (default: auto)")
+    _add_decoder(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_calibrate)
+
+
 def _cmd_ceiling(args: argparse.Namespace) -> int:
     from sphnet._io import check_output_folder
     from sphnet.evaluation.ceiling import ceiling, parse_projections
@@ -763,6 +831,7 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_simulate,
     _add_segment,
     _add_evaluate,
+    _add_calibrate,
     _add_ceiling,
     _add_robustness,
     _add_reproduce,
@@ -782,6 +851,16 @@ def _speed(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number of m/s, got {text!r}") from None
     if not (math.isfinite(value) and abs(value) <= _MAX_SPEED):
         raise argparse.ArgumentTypeError(f"expected a speed in m/s within +-{_MAX_SPEED:g}, got {text}")
+    return value
+
+
+def _percentage_points(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of IoU points in 0..100, got {text!r}") from None
+    if not 0.0 <= value <= 100.0:
+        raise argparse.ArgumentTypeError(f"expected a number of IoU points in 0..100, got {text}")
     return value
 
 

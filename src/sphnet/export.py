@@ -61,7 +61,13 @@ import torch
 from torch import nn
 
 from sphnet._io import atomic_open, check_output_file
-from sphnet.checkpoint import export_weights, load_checkpoint, model_from_checkpoint, taxonomy_from_checkpoint
+from sphnet.checkpoint import (
+    export_weights,
+    load_checkpoint,
+    logit_offsets,
+    model_from_checkpoint,
+    taxonomy_from_checkpoint,
+)
 from sphnet.errors import ConfigError, OptionalDependencyError, OutputError
 from sphnet.nn import PointQueries, real_arithmetic
 from sphnet.projection import Projection
@@ -135,30 +141,36 @@ def metadata_path(out: str | os.PathLike[str]) -> Path:
 
 
 class _Cells(nn.Module):
-    """input `[1, C, H, W]` -> logits `[1, K, H, W]`."""
+    """input `[1, C, H, W]` -> logits `[1, K, H, W]` (+ the checkpoint's logit offsets `[K]`, if any)."""
 
-    def __init__(self, model: nn.Module) -> None:
+    def __init__(self, model: nn.Module, offsets: torch.Tensor | None = None) -> None:
         super().__init__()
         self.model = model
+        self.register_buffer("offsets", offsets, persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.model(x)
+        logits = self.model(x)
+        return logits if self.offsets is None else logits + self.offsets[:, None, None]
 
 
 class _CellsAndPoints(nn.Module):
     """input `[1, C, H, W]`, uv `[M, 2]`, features `[M, C]` -> logits `[1, K, H, W]`, point logits
-    `[M, K]`."""
+    `[M, K]` (each + the checkpoint's logit offsets `[K]`, if any)."""
 
-    def __init__(self, model: nn.Module) -> None:
+    def __init__(self, model: nn.Module, offsets: torch.Tensor | None = None) -> None:
         super().__init__()
         self.model = model
+        self.register_buffer("offsets", offsets, persistent=False)
 
     def forward(
         self, x: torch.Tensor, uv: torch.Tensor, features: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         # every point belongs to image 0; zeros_like keeps M symbolic in the exported graph
         queries = PointQueries(uv, features, torch.zeros_like(uv[:, 0], dtype=torch.int64))
-        return self.model(x, queries)
+        logits, point_logits = self.model(x, queries)
+        if self.offsets is None:
+            return logits, point_logits
+        return logits + self.offsets[:, None, None], point_logits + self.offsets
 
 
 def _example_cloud(points: int = 4096, seed: int = 0) -> np.ndarray:
@@ -310,11 +322,19 @@ def _compare(
 
 
 def export_network(
-    model: nn.Module, projection: Projection, format: str, *, check: bool = True, what: str = "the model"
+    model: nn.Module,
+    projection: Projection,
+    format: str,
+    *,
+    check: bool = True,
+    what: str = "the model",
+    logit_offsets: torch.Tensor | None = None,
 ) -> tuple[bytes, ExportCheck | None]:
     """The exported bytes of ``model`` (``format`` onnx, torchscript or pt2) and their check against PyTorch.
 
     ``what`` names the model in errors. The model is put in eval mode; its input comes from ``projection``.
+    ``logit_offsets`` `[K]` (a calibrated checkpoint's, :func:`sphnet.checkpoint.logit_offsets`) are added
+    to the exported logits.
 
     Raises:
         ConfigError: an unknown format. OptionalDependencyError: ONNX without onnx/onnxscript.
@@ -324,7 +344,7 @@ def export_network(
         raise ConfigError(f"export format: expected one of onnx, torchscript, pt2, got {format!r}")
     model = model.float().eval()
     point_head = bool(model.input_spec.point_head)
-    wrapper = (_CellsAndPoints(model) if point_head else _Cells(model)).eval()
+    wrapper = (_CellsAndPoints if point_head else _Cells)(model, logit_offsets).eval()
     args = _example_inputs(projection, point_head, 4096)
     with torch.no_grad(), _quiet_exporters():
         if format == "onnx":
@@ -367,10 +387,11 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _refuse_the_source(source: str | os.PathLike[str], path: Path | None) -> None:
-    """Refuse to write ``path`` when it is the checkpoint file being exported (it would be overwritten)."""
+def refuse_the_source(source: str | os.PathLike[str], path: Path | None) -> None:
+    """Refuse to write ``path`` when it is the checkpoint file being read (export, calibrate): it would be
+    overwritten."""
     if path is not None and path.exists() and os.path.exists(source) and os.path.samefile(source, path):
-        raise OutputError(path, "is the checkpoint being exported; choose another output file")
+        raise OutputError(path, "is the checkpoint being read; choose another output file")
 
 
 def export_model(
@@ -400,19 +421,22 @@ def export_model(
     source = resolve_weights(checkpoint)
     meta_path = None if format == "checkpoint" else check_output_file(metadata_path(target))
     for path in (target, meta_path):
-        _refuse_the_source(source, path)
+        refuse_the_source(source, path)
     ckpt = load_checkpoint(source, map_location="cpu")
     model, projection = model_from_checkpoint(ckpt)  # every format: a model that cannot be rebuilt is refused
     if meta_path is None:
         export_weights(ckpt, target)
         return ExportResult(target, format, None, (), (), None)
-    data, result = export_network(model, projection, format, check=check, what=str(checkpoint))
+    offsets = logit_offsets(ckpt)
+    data, result = export_network(
+        model, projection, format, check=check, what=str(checkpoint), logit_offsets=offsets
+    )
     point_head = bool(model.input_spec.point_head)
     inputs = _POINT_INPUTS if point_head else _CELL_INPUTS
     outputs = _POINT_OUTPUTS if point_head else _CELL_OUTPUTS
     example = _example_inputs(projection, point_head, 16)
     with torch.no_grad():
-        produced = (_CellsAndPoints(model) if point_head else _Cells(model))(*example)
+        produced = (_CellsAndPoints if point_head else _Cells)(model, offsets)(*example)
     produced = produced if isinstance(produced, tuple) else (produced,)
     meta = {
         "format": METADATA_FORMAT,
@@ -426,6 +450,7 @@ def export_model(
         "outputs": _describe(produced, outputs),
         "projection": projection.to_dict(),
         "taxonomy": taxonomy_from_checkpoint(ckpt).to_dict(),  # name, class names, colours [K, 3]
+        "logit_offsets": None if offsets is None else offsets.tolist(),  # already in the outputs
         "check": None if result is None else asdict(result),
     }
     with atomic_open(target, "wb") as fh:

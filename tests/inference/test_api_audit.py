@@ -54,10 +54,10 @@ def test_export_onto_its_own_checkpoint_is_refused_and_the_checkpoint_kept(
 ) -> None:
     source = tiny_checkpoint(tmp_path / "best.pt")
     before = source.read_bytes()
-    with pytest.raises(OutputError, match="is the checkpoint being exported"):
+    with pytest.raises(OutputError, match="is the checkpoint being read"):
         export_model(source, source, format)
     assert main(["export", str(source), str(source), "--format", format]) == 2
-    _one_line_error(capsys, "is the checkpoint being exported")
+    _one_line_error(capsys, "is the checkpoint being read")
     assert source.read_bytes() == before and not metadata_path(source).exists()
     assert load_checkpoint(source)["state_dict"]  # still the training checkpoint it was
 

@@ -22,7 +22,12 @@ import torch
 
 from sphnet._device import select_device
 from sphnet._types import PathLike
-from sphnet.checkpoint import load_checkpoint, model_from_checkpoint, taxonomy_from_checkpoint
+from sphnet.checkpoint import (
+    load_checkpoint,
+    logit_offsets,
+    model_from_checkpoint,
+    taxonomy_from_checkpoint,
+)
 from sphnet.data.formats import Scan, read_scan
 from sphnet.data.formats.core import to_sensor_frame
 from sphnet.data.taxonomy import SPHNET5, Taxonomy
@@ -90,6 +95,8 @@ class Segmenter:
         checkpoint: the loaded checkpoint dict (for ``config``, ``seen_sensors``, ``describe``), if any.
         source: where the weights came from (path), for messages.
         taxonomy: the classes the model predicts; None: the checkpoint's, else ``sphnet5``.
+        logit_offsets: `[C]` added to the network's cell and point logits before any decoder reads them
+            (fitted by ``sphnet calibrate``, :mod:`sphnet.evaluation.calibrate`); None: none.
     """
 
     def __init__(
@@ -102,6 +109,7 @@ class Segmenter:
         checkpoint: Mapping[str, Any] | None = None,
         source: str | None = None,
         taxonomy: Taxonomy | None = None,
+        logit_offsets: torch.Tensor | Sequence[float] | None = None,
     ) -> None:
         self.point_head = bool(model.input_spec.point_head)
         decoder = ("head" if self.point_head else "knn") if decoder is None else decoder
@@ -118,13 +126,28 @@ class Segmenter:
         if taxonomy is None:
             taxonomy = taxonomy_from_checkpoint(self.checkpoint) if "taxonomy" in self.checkpoint else SPHNET5
         self.taxonomy = taxonomy
+        self.logit_offsets = None
+        if logit_offsets is not None:
+            offsets = torch.as_tensor(logit_offsets, dtype=torch.float32)
+            if offsets.shape != (taxonomy.num_classes,) or not bool(torch.isfinite(offsets).all()):
+                raise ConfigError(
+                    f"logit_offsets: expected {taxonomy.num_classes} finite numbers (one per class of "
+                    f"'{taxonomy.name}', ignore included), got {list(offsets.shape)}"
+                )
+            self.logit_offsets = offsets.to(self.device)
 
     @classmethod
     def from_checkpoint(
-        cls, path: PathLike | None = None, device: str | torch.device = "cpu", *, decoder: str | None = None
+        cls,
+        path: PathLike | None = None,
+        device: str | torch.device = "cpu",
+        *,
+        decoder: str | None = None,
+        calibrated: bool = True,
     ) -> Segmenter:
         """Load a sphnet checkpoint (``None``: the bundled model; a name of
-        :func:`sphnet.weights.available_weights`: that bundled model).
+        :func:`sphnet.weights.available_weights`: that bundled model); ``calibrated``: with the checkpoint's
+        logit offsets (:func:`sphnet.checkpoint.logit_offsets`) where it has them, False: without.
 
         Raises:
             CheckpointError: missing file, not a sphnet checkpoint, another format/version, a model that
@@ -137,6 +160,7 @@ class Segmenter:
         dev = select_device(device)
         ckpt = load_checkpoint(path, map_location="cpu")
         model, projection = model_from_checkpoint(ckpt)  # checks the taxonomy and that the weights fit
+        offsets = logit_offsets(ckpt) if calibrated else None
         return cls(
             model,
             projection,
@@ -145,6 +169,7 @@ class Segmenter:
             checkpoint=ckpt,
             source=str(path),
             taxonomy=taxonomy_from_checkpoint(ckpt),
+            logit_offsets=offsets,
         )
 
     # ------------------------------------------------------------------------------------------------
@@ -160,7 +185,8 @@ class Segmenter:
         return tuple(self.checkpoint.get("sensors") or ())
 
     def describe(self) -> str:
-        """One line: model name, input geometry, taxonomy, source (a bundled model by its name)."""
+        """One line: model name, input geometry, taxonomy, logit offsets of the real classes (where it has
+        them), source (a bundled model by its name)."""
         from sphnet.weights import available_weights, bundled_weights_path
 
         spec = self.checkpoint.get("model") or {}
@@ -171,6 +197,8 @@ class Segmenter:
         if bundled and os.path.samefile(source, bundled_weights_path(stem)):
             source = f"the bundled model {stem}"  # reports then carry no path of this machine
         geometry = f"{self.projection.describe()}; taxonomy {self.taxonomy.name}"
+        if self.logit_offsets is not None:
+            geometry += "; logit offsets " + " ".join(f"{v:+.2f}" for v in self.logit_offsets.tolist()[1:])
         return f"{name} ({geometry}) from {source} on {self.device}"
 
     # ------------------------------------------------------------------------------------------------
@@ -196,9 +224,34 @@ class Segmenter:
         range and occupancy only).
 
         Stages: sampling = projection.encode(points) -> input `[C, H, W]`; network = model(input[None]) ->
-        logits `[C, H, W]`; back-projection = projection.decode(...) -> labels `[N]` and cells `[H, W]`
-        (never class 0).
+        logits `[C, H, W]` (+ :attr:`logit_offsets`); back-projection = projection.decode(...) -> labels
+        `[N]` and cells `[H, W]` (never class 0).
         """
+        return self._predict(points, labels, intensity)[0]
+
+    def predict_scores(
+        self,
+        points: np.ndarray | torch.Tensor,
+        labels: np.ndarray | torch.Tensor,
+        *,
+        intensity: np.ndarray | torch.Tensor | None = None,
+    ) -> tuple[Prediction, torch.Tensor, torch.Tensor]:
+        """:meth:`predict` with ``labels``, and the scores its decoder's argmax reads with their targets:
+        `[M, C]` float32 and `[M]` int64 on the CPU, :attr:`logit_offsets` included. Decoder ``head``: the
+        point logits of the N points and their labels (0 beyond the maximum range); the other decoders:
+        the cell logits of the H * W cells and their targets (0: empty or unlabelled)."""
+        if labels is None:
+            raise ConfigError("predict_scores: needs the points' labels")
+        return self._predict(points, labels, intensity, scores=True)
+
+    def _predict(
+        self,
+        points: np.ndarray | torch.Tensor,
+        labels: np.ndarray | torch.Tensor | None,
+        intensity: np.ndarray | torch.Tensor | None,
+        *,
+        scores: bool = False,
+    ) -> tuple[Prediction, torch.Tensor, torch.Tensor]:
         t0 = time.perf_counter()
         encoded = self.projection.encode(
             _on_device(points, self.device), _on_device(labels, self.device), intensity=intensity
@@ -222,17 +275,20 @@ class Segmenter:
                     f"{self.source or 'model'}: the network gives {logits.shape[0]} class channels, its "
                     f"taxonomy '{self.taxonomy.name}' has {self.taxonomy.num_classes} (ignore included)"
                 )
+            logits = logits.float()
+            if self.logit_offsets is not None:
+                logits = logits + self.logit_offsets[:, None, None]
+                if point_logits is not None:
+                    point_logits = point_logits.float() + self.logit_offsets
             _sync(self.device)
             t2 = time.perf_counter()
-            decoded = self.projection.decode(
-                encoded, logits.float(), method=self.decoder, point_logits=point_logits
-            )
+            decoded = self.projection.decode(encoded, logits, method=self.decoder, point_logits=point_logits)
             out = decoded.points.to("cpu", torch.uint8).numpy()
             cells = decoded.cells.to("cpu", torch.uint8).numpy()
             _sync(self.device)
         t3 = time.perf_counter()
         target = None if encoded.target is None else encoded.target.to("cpu", torch.int64).numpy()
-        return Prediction(
+        prediction = Prediction(
             labels=out,
             cell_labels=cells,
             occupancy=encoded.occupancy.to("cpu").numpy().astype(bool),
@@ -241,6 +297,16 @@ class Segmenter:
             beyond_range=int((~encoded.point_in_range).sum()) if encoded.point_in_range is not None else 0,
             timings=InferenceTimings(0.0, t1 - t0, t2 - t1, t3 - t2),
         )
+        if not scores:
+            return prediction, torch.empty(0), torch.empty(0)
+        if point_logits is not None:
+            score, target_of = point_logits.float(), torch.as_tensor(labels).to(torch.int64).reshape(-1)
+            if encoded.point_in_range is not None:  # never decoded: no measurement (module docstring)
+                target_of = target_of.masked_fill(~encoded.point_in_range.cpu(), 0)
+        else:
+            score, target_of = logits.flatten(1).T, torch.from_numpy(target).reshape(-1)
+        # clones made outside inference mode: tensors the caller may change in place
+        return prediction, score.to("cpu", torch.float32).clone(), target_of.to("cpu", torch.int64).clone()
 
     def segment_file(
         self,
