@@ -346,7 +346,8 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "calibrate",
         help="fit one logit offset per class on labelled scans the model was not trained on (the mIoU of "
-        "their points is maximised) and write the model with them, for every other command",
+        "their points for a point-head model, of their cells otherwise, is maximised) and write the model "
+        "with them, for every other command",
     )
     p.add_argument("data", nargs="+", metavar="DATA", help="dataset roots (e.g. ROOT with ROOT/sequences/NN)")
     p.add_argument("--out", required=True, help="the checkpoint to write (the model and its offsets)")
@@ -359,7 +360,9 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
         help="dataset adapter of every root, as for evaluate (default: semantickitti; simulated, ...)",
     )
     p.add_argument("--split", default=None, help="the adapter's split; default: every sequence present")
-    p.add_argument("--max-scans", type=int, default=None, help="use at most this many scans per root")
+    p.add_argument(
+        "--max-scans", type=_positive_int, default=None, help="use at most this many scans per root"
+    )
     p.add_argument(
         "--max-class-loss",
         type=_percentage_points,

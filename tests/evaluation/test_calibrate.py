@@ -31,10 +31,12 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 GRID = (-2.0, 2.0, 0.1)
 
 
-def _direct_miou(scores: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor) -> float:
+def _direct_miou(
+    scores: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor, ignore_index: int = 0
+) -> float:
     shifted = scores.double() + offsets.double()
-    shifted[:, 0] = -math.inf
-    cm = ConfusionMatrix(scores.shape[1])
+    shifted[:, ignore_index] = -math.inf
+    cm = ConfusionMatrix(scores.shape[1], ignore_index=ignore_index)
     cm.update(shifted.argmax(dim=1), targets)
     return cm.miou()
 
@@ -50,22 +52,31 @@ def _biased_problem(seed: int, points: int = 600, classes: int = 5) -> tuple[tor
     return scores, targets
 
 
-@pytest.mark.parametrize("seed, ties", [(0, False), (1, False), (2, True), (3, True)])
-def test_fit_is_a_coordinatewise_optimum_of_the_direct_argmax_miou(seed: int, ties: bool) -> None:
+@pytest.mark.parametrize(
+    "seed, ties, ignore_index", [(0, False, 0), (1, False, 3), (2, True, 0), (3, True, 2)]
+)
+def test_fit_is_a_coordinatewise_optimum_of_the_direct_argmax_miou(
+    seed: int, ties: bool, ignore_index: int
+) -> None:
     scores, targets = _biased_problem(seed)
-    if ties:  # scores on the offsets' grid: many points tie between two classes at some offset
-        scores = torch.round(scores * 10) / 10
-    fit = fit_logit_offsets(scores, targets, grid=GRID)
+    step = 0.1
+    if ties:  # scores and grid in quarters, exact in floating point: many exact ties at some offset
+        scores, step = torch.round(scores * 4) / 4, 0.25
+    grid_spec = (-2.0, 2.0, step)
+    fit = fit_logit_offsets(scores, targets, grid=grid_spec, ignore_index=ignore_index)
     offsets = torch.tensor(fit.offsets, dtype=torch.float64)
-    assert fit.miou_after == pytest.approx(_direct_miou(scores, targets, offsets), abs=1e-12)
-    assert fit.miou_before == pytest.approx(_direct_miou(scores, targets, torch.zeros(5)), abs=1e-12)
-    grid = np.round(np.arange(-2.0, 2.0 + 1e-9, 0.1), 10)
-    for c in range(1, 5):
+    direct = _direct_miou(scores, targets, offsets, ignore_index)
+    assert fit.miou_after == pytest.approx(direct, abs=1e-12)
+    assert fit.miou_before == pytest.approx(
+        _direct_miou(scores, targets, 0 * offsets, ignore_index), abs=1e-12
+    )
+    grid = np.round(np.arange(-2.0, 2.0 + 1e-9, step), 10)
+    for c in [c for c in range(5) if c != ignore_index]:
         for v in grid:
             moved = offsets.clone()
             moved[c] = float(v)
-            assert _direct_miou(scores, targets, moved) <= fit.miou_after + 1e-12, (c, v)
-    assert fit.offsets[0] == 0.0
+            assert _direct_miou(scores, targets, moved, ignore_index) <= fit.miou_after + 1e-12, (c, v)
+    assert fit.offsets[ignore_index] == 0.0
     assert all(any(abs(o - v) < 1e-9 for v in grid) for o in fit.offsets)
 
 
@@ -123,14 +134,10 @@ def test_fit_trades_no_class_away_beyond_max_class_loss() -> None:
     free = fit_logit_offsets(scores, targets, grid=GRID, max_class_loss=1.0)
     assert free.iou_after[0] == 0.0 and free.miou_after > free.miou_before
     guarded = fit_logit_offsets(scores, targets, grid=GRID)
-    assert guarded.iou_after[0] >= guarded.iou_before[0] - 0.02
+    assert guarded.iou_before[0] > 0.1 and guarded.iou_after[0] >= guarded.iou_before[0] - 0.02
     assert guarded.miou_after >= guarded.miou_before
-    for c, v in ((1, -2.0), (2, 2.0)):  # the direct oracle: the guard is what stops the trade
-        moved = torch.tensor(guarded.offsets)
-        moved[c] = v
-        shifted = scores + moved
-        shifted[:, 0] = -math.inf
-        assert (shifted.argmax(dim=1) == 1).sum() == 0
+    looser = fit_logit_offsets(scores, targets, grid=GRID, max_class_loss=0.2)
+    assert looser.iou_after[0] == 0.0  # 0.2 of IoU is more than class 1 has: the trade is allowed
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -238,6 +245,29 @@ def test_calibrate_fits_the_scores_the_segmenter_gives(tiny_checkpoint, sim_root
         calibrate(with_offsets, [sim_root], dataset="simulated")
 
 
+def test_calibrate_passes_max_class_loss_to_the_fit_and_checks_its_options_first(
+    tiny_checkpoint, sim_root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from sphnet.evaluation import calibrate as module
+
+    seen = {}
+    fit = module.fit_logit_offsets
+
+    def spy(*args: object, **kwargs: object) -> object:
+        seen.update(kwargs)
+        return fit(*args, **kwargs)
+
+    monkeypatch.setattr(module, "fit_logit_offsets", spy)
+    seg = Segmenter.from_checkpoint(tiny_checkpoint(), decoder="cell")
+    result = calibrate(seg, [sim_root], dataset="simulated", max_class_loss=0.5)
+    assert seen["max_class_loss"] == 0.5 and result.entry()["max_class_loss"] == 0.5
+    seen.clear()
+    for bad in ({"max_class_loss": 5.0}, {"max_scans": 0}, {"per_scan": 0}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            calibrate(seg, [sim_root], dataset="simulated", **bad)
+    assert not seen  # refused before any scan was scored
+
+
 def test_cli_calibrate_writes_a_checkpoint_that_evaluate_scores_better(
     tiny_checkpoint, sim_root: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -260,3 +290,9 @@ def test_cli_calibrate_writes_a_checkpoint_that_evaluate_scores_better(
     assert main(["calibrate", str(sim_root), "--model", str(out), "--out", str(out), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is the checkpoint being read" in err[0]
+    loose = tmp_path / "loose.pt"
+    command = ["calibrate", str(sim_root), "--model", str(source), "--out", str(loose), "--max-class-loss"]
+    assert main([*command, "100", *args]) == 0
+    assert load_checkpoint(loose)["calibration"]["max_class_loss"] == 1.0
+    with pytest.raises(SystemExit):  # argparse: one usage line, exit 2
+        main([*command, "150", *args])

@@ -103,6 +103,12 @@ def _scored(
     return miou_of_counts(confusion.reshape(classes, classes), ignore_index)
 
 
+def _check_max_class_loss(max_class_loss: float) -> None:
+    fraction = isinstance(max_class_loss, int | float) and not isinstance(max_class_loss, bool)
+    if not (fraction and 0.0 <= max_class_loss <= 1.0):
+        raise ConfigError(f"max_class_loss: expected a fraction in [0, 1], got {max_class_loss!r}")
+
+
 def _called(
     score: torch.Tensor, offset: torch.Tensor, rival: torch.Tensor, first: torch.Tensor
 ) -> torch.Tensor:
@@ -163,8 +169,7 @@ def fit_logit_offsets(
     lowest, highest, step = (float(v) for v in grid)
     if not (step > 0 and lowest <= 0 <= highest):
         raise ConfigError(f"grid: expected (lowest <= 0 <= highest, step > 0), got {tuple(grid)}")
-    if not (isinstance(max_class_loss, int | float) and 0.0 <= max_class_loss <= 1.0):
-        raise ConfigError(f"max_class_loss: expected a fraction in [0, 1], got {max_class_loss!r}")
+    _check_max_class_loss(max_class_loss)
     if isinstance(max_sweeps, bool) or not isinstance(max_sweeps, int) or max_sweeps < 1:
         raise ConfigError(f"max_sweeps: expected a positive integer, got {max_sweeps!r}")
     targets = targets.to(torch.int64)
@@ -307,7 +312,8 @@ def calibrate(
 
     Args:
         segmenter: a :class:`sphnet.inference.Segmenter` without offsets (``calibrated=False``: the fit
-            starts from the network's own logits); its decoder's scores are fitted.
+            starts from the network's own logits); its decoder's scores are fitted (a point head's: the
+            points' mIoU; the other decoders': the cells').
         data, dataset, split, max_scans, dataset_options: the scans, as :func:`sphnet.evaluation.evaluate`
             reads them (every root's labelled scans, at most ``max_scans`` per root).
         per_scan: labelled points (cells) kept per scan, drawn at random with ``seed``.
@@ -320,12 +326,15 @@ def calibrate(
     """
     from sphnet.data.datasets import open_dataset
     from sphnet.evaluation.metrics import SegmentationMetrics
+    from sphnet.evaluation.report import check_max_scans
     from sphnet.evaluation.score import ScoreLoop, score
 
     if segmenter.logit_offsets is not None:
         raise ConfigError("calibrate: the segmenter has logit offsets already; load it with calibrated=False")
     if isinstance(per_scan, bool) or not isinstance(per_scan, int) or per_scan < 1:
         raise ConfigError(f"per_scan: expected a positive integer, got {per_scan!r}")
+    _check_max_class_loss(max_class_loss)
+    check_max_scans(max_scans)
     if not data:
         raise ConfigError("give at least one dataset root")
     kept = _KeptScores(segmenter, per_scan, torch.Generator().manual_seed(seed))
@@ -351,7 +360,14 @@ def calibrate(
         if loop.scans == 0:
             raise InputFileError(root, f"{dataset}: no labelled scan among the {count} listed")
         scans += loop.scans
-    fit = fit_logit_offsets(torch.cat(kept.scores), torch.cat(kept.targets), ignore_index=IGNORE)
+    targets = torch.cat(kept.targets)
+    if targets.numel() == 0:
+        raise InputFileError(
+            ", ".join(map(str, data)), "no labelled point in any scan (every label is ignore)"
+        )
+    fit = fit_logit_offsets(
+        torch.cat(kept.scores), targets, ignore_index=IGNORE, max_class_loss=max_class_loss
+    )
     return Calibration(
         fit=fit,
         max_class_loss=max_class_loss,

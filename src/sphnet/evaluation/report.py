@@ -232,6 +232,13 @@ def _in_sensor_frame(
         yield sample if scan is sample.scan else dataclasses.replace(sample, scan=scan)
 
 
+def check_max_scans(max_scans: int | None) -> None:
+    """ConfigError unless ``max_scans`` is a positive integer or None (scans per dataset root)."""
+    bad = isinstance(max_scans, bool) or not isinstance(max_scans, int) or max_scans < 1
+    if max_scans is not None and bad:
+        raise ConfigError(f"max_scans: expected a positive integer or None, got {max_scans!r}")
+
+
 def evaluate(
     predictor: Predictor,
     data: Sequence[PathLike],
@@ -274,9 +281,7 @@ def evaluate(
     """
     if not data:
         raise ConfigError("give at least one dataset root")
-    bad_max = isinstance(max_scans, bool) or not isinstance(max_scans, int) or max_scans < 1
-    if max_scans is not None and bad_max:
-        raise ConfigError(f"max_scans: expected a positive integer or None, got {max_scans!r}")
+    check_max_scans(max_scans)
     roots = [Path(d) for d in data]
     for r in roots:
         if not r.exists():

@@ -11,6 +11,7 @@ truth"). Timings are wall-clock seconds, with CUDA synchronised before each cloc
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -96,7 +97,8 @@ class Segmenter:
         source: where the weights came from (path), for messages.
         taxonomy: the classes the model predicts; None: the checkpoint's, else ``sphnet5``.
         logit_offsets: `[C]` added to the network's cell and point logits before any decoder reads them
-            (fitted by ``sphnet calibrate``, :mod:`sphnet.evaluation.calibrate`); None: none.
+            (fitted by ``sphnet calibrate``, :mod:`sphnet.evaluation.calibrate`, for the decoder its
+            checkpoint entry names; a class prior shift, added whatever the decoder); None: none.
     """
 
     def __init__(
@@ -128,7 +130,10 @@ class Segmenter:
         self.taxonomy = taxonomy
         self.logit_offsets = None
         if logit_offsets is not None:
-            offsets = torch.as_tensor(logit_offsets, dtype=torch.float32)
+            try:
+                offsets = torch.as_tensor(logit_offsets, dtype=torch.float32)
+            except (TypeError, ValueError, RuntimeError):
+                offsets = torch.full((0,), math.nan)
             if offsets.shape != (taxonomy.num_classes,) or not bool(torch.isfinite(offsets).all()):
                 raise ConfigError(
                     f"logit_offsets: expected {taxonomy.num_classes} finite numbers (one per class of "
@@ -300,7 +305,7 @@ class Segmenter:
         if not scores:
             return prediction, torch.empty(0), torch.empty(0)
         if point_logits is not None:
-            score, target_of = point_logits.float(), torch.as_tensor(labels).to(torch.int64).reshape(-1)
+            score, target_of = point_logits, torch.as_tensor(labels).reshape(-1).to("cpu", torch.int64)
             if encoded.point_in_range is not None:  # never decoded: no measurement (module docstring)
                 target_of = target_of.masked_fill(~encoded.point_in_range.cpu(), 0)
         else:
