@@ -109,6 +109,30 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_demo)
 
 
+def _add_labelled_data(p: argparse.ArgumentParser) -> None:
+    """The labelled dataset roots a model is scored on (evaluate, calibrate), and the model and device."""
+    p.add_argument("data", nargs="+", metavar="DATA", help="dataset roots (e.g. ROOT with ROOT/sequences/NN)")
+    p.add_argument(
+        "--model", default=None, help="checkpoint or bundled model name (default: the bundled model)"
+    )
+    p.add_argument(
+        "--dataset",
+        default="semantickitti",
+        help="dataset adapter of every root: semantickitti (default; also reads simulated data), "
+        "simulated, semanticposs, semanticusl, nuscenes, a2d2, pcurban, waymo",
+    )
+    p.add_argument(
+        "--split", default=None, help="the adapter's split (e.g. val); default: every sequence present"
+    )
+    p.add_argument(
+        "--label-map",
+        default=None,
+        help="label map (shipped name or YAML path) of the roots' raw ids into the model's taxonomy "
+        "(default: the dataset's shipped map into it)",
+    )
+    p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N (default: auto)")
+
+
 def _add_sensor_origin(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--sensor-origin",
@@ -279,30 +303,11 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         help="score a checkpoint on labelled datasets: point and cell IoU tables in the checkpoint's "
         "taxonomy (mIoU over the classes present and over all classes, as semantic-kitti-api)",
     )
-    p.add_argument("data", nargs="+", metavar="DATA", help="dataset roots (e.g. ROOT with ROOT/sequences/NN)")
-    p.add_argument(
-        "--model", default=None, help="checkpoint or bundled model name (default: the bundled model)"
-    )
-    p.add_argument(
-        "--dataset",
-        default="semantickitti",
-        help="dataset adapter of every root: semantickitti (default; also reads simulated data), "
-        "simulated, semanticposs, semanticusl, nuscenes, a2d2, pcurban, waymo",
-    )
-    p.add_argument(
-        "--split", default=None, help="the adapter's split (e.g. val); default: every sequence present"
-    )
+    _add_labelled_data(p)
     p.add_argument("--max-scans", type=int, default=None, help="score at most this many scans per root")
-    p.add_argument(
-        "--label-map",
-        default=None,
-        help="label map (shipped name or YAML path) of the roots' raw ids into the model's taxonomy "
-        "(default: the dataset's shipped map into it)",
-    )
     p.add_argument(
         "--out", default="eval-out", help="folder for metrics.md and metrics.json (default: eval-out)"
     )
-    p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N (default: auto)")
     _add_sensor_origin(p)
     _add_decoder(p)
     _add_fail_fast(p)
@@ -349,17 +354,8 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
         "their points for a point-head model, of their cells otherwise, is maximised) and write the model "
         "with them, for every other command",
     )
-    p.add_argument("data", nargs="+", metavar="DATA", help="dataset roots (e.g. ROOT with ROOT/sequences/NN)")
+    _add_labelled_data(p)
     p.add_argument("--out", required=True, help="the checkpoint to write (the model and its offsets)")
-    p.add_argument(
-        "--model", default=None, help="checkpoint or bundled model name (default: the bundled model)"
-    )
-    p.add_argument(
-        "--dataset",
-        default="semantickitti",
-        help="dataset adapter of every root, as for evaluate (default: semantickitti; simulated, ...)",
-    )
-    p.add_argument("--split", default=None, help="the adapter's split; default: every sequence present")
     p.add_argument(
         "--max-scans", type=_positive_int, default=None, help="use at most this many scans per root"
     )
@@ -370,12 +366,6 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
         metavar="POINTS",
         help=f"the most IoU points any class may lose to the offsets (default {100.0 * MAX_CLASS_LOSS:g})",
     )
-    p.add_argument(
-        "--label-map",
-        default=None,
-        help="label map (shipped name or YAML path) of the roots' raw ids into the model's taxonomy",
-    )
-    p.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N (default: auto)")
     _add_decoder(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_calibrate)
